@@ -5,4 +5,46 @@ Each hook imports its modules lazily, so that listing plugins does not import to
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from afi_bt import PluginSpec, hookimpl
+
+if TYPE_CHECKING:
+    from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import AfiFlowPolicyConfig
+    from afi_bt.plugins.vla.afi_flow.policy_afi_flow import AfiFlowPolicy
+
+
+def _build_afi_flow(config: AfiFlowPolicyConfig) -> AfiFlowPolicy:
+    # torch is imported only when a tree actually builds the policy.
+    from afi_bt.plugins.vla.afi_flow.policy_afi_flow import AfiFlowPolicy
+
+    return AfiFlowPolicy(config)
+
+
+@hookimpl
+def afi_vla_backbones() -> list[PluginSpec]:
+    from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import AfiFlowPolicyConfig
+
+    return [
+        PluginSpec(
+            "afi_flow",
+            _build_afi_flow,
+            AfiFlowPolicyConfig,
+            "Small pi0-style flow-matching policy (front + wrist cameras, proprioception, instruction), "
+            "trained on the simulator's expert demonstrations; ships with a checkpoint.",
+        )
+    ]
+
+
+@hookimpl
+def afi_task_decomposers() -> list[PluginSpec]:
+    from afi_bt.plugins.decomposers.rule_based import RuleBasedDecomposer, RuleBasedDecomposerConfig
+
+    return [
+        PluginSpec(
+            "rule_based",
+            RuleBasedDecomposer,
+            RuleBasedDecomposerConfig,
+            "Pick X -> place/stack/insert into Y from the instruction's wording; 'Avoid Z.' adds avoid phrases.",
+        )
+    ]

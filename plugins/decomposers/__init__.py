@@ -1,0 +1,1 @@
+"""Built-in task decomposers: instruction -> ordered stages whose targets the SAF follows."""

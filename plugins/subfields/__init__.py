@@ -1,0 +1,1 @@
+"""Built-in affordance subfields: target guidance, obstacle avoidance, avoid regions."""

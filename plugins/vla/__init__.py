@@ -1,0 +1,1 @@
+"""Vision-language-action backbones: the default small flow-matching policy and its demonstrations."""

@@ -1,0 +1,389 @@
+"""Demonstrations for the default VLA: record the simulator's expert, store episodes as npz, load them for training.
+
+Format (one directory):
+
+    index.json                   what was recorded: {"format": "afi_demos/1", "fps", "image_size_px",
+                                 "camera_names", "state_names", "action_names", "episodes": [{"file", "task",
+                                 "condition", "seed", "instruction", "num_frames", "reason"}, ...]}
+    <task>_<condition>_<seed>.npz  one successful episode, arrays over its T control ticks:
+        <camera> (T, S, S, 3) uint8   RGB of each camera in `camera_names`, resized to S = image_size_px
+        state    (T, 7) float32       measured joints (rad) and gripper opening (m) at the tick
+        action   (T, 7) float32       what the expert commanded right after that observation
+                                      (6 absolute joint targets in rad, gripper opening in m)
+
+`to_lerobot_dataset` converts such a directory into a LeRobotDataset v3 (keys `observation.images.<camera>`,
+`observation.state`, `action`, `task`) for training LeRobot's own policies on the same demonstrations.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from afi_bt.types import EpisodeSpec, FloatArray, Observation
+
+FORMAT = "afi_demos/1"
+STATE_NAMES = ("joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "gripper_opening")
+ACTION_NAMES = STATE_NAMES
+TASKS = ("place_carrot", "remove_lid", "slot_pen", "stack_tape")
+
+
+def resize_rgb(rgb: np.ndarray, size_px: int) -> np.ndarray:
+    """An (H, W, 3) uint8 image resized to (size_px, size_px, 3) with area interpolation (a no-op if it fits)."""
+    if rgb.shape[0] == size_px and rgb.shape[1] == size_px:
+        return np.ascontiguousarray(rgb, dtype=np.uint8)
+    return cv2.resize(np.ascontiguousarray(rgb), (size_px, size_px), interpolation=cv2.INTER_AREA)
+
+
+def observation_state(observation: Observation) -> np.ndarray:
+    """The proprioception vector (7,) float32: joints (rad) then gripper opening (m)."""
+    return np.concatenate([observation.joint_positions_rad, [observation.gripper_opening_m]]).astype(
+        np.float32
+    )
+
+
+@dataclass
+class EpisodeRecord:
+    """One recorded episode, in memory (see the module docstring for the on-disk layout)."""
+
+    task: str
+    condition: str
+    seed: int
+    instruction: str
+    images: dict[str, np.ndarray]
+    state: np.ndarray
+    action: np.ndarray
+    success: bool
+    reason: str
+
+    @property
+    def file_name(self) -> str:
+        return f"{self.task}_{self.condition}_{self.seed:05d}.npz"
+
+
+@dataclass
+class DemoRecordingConfig:
+    """How to record expert demonstrations.
+
+    Attributes:
+        tasks: which tasks to record.
+        demos_per_task: successful episodes to keep per task.
+        condition: the scene condition; "id" (in distribution: the seed only adds the small reset jitter).
+        first_seed: seeds run first_seed, first_seed + 1, ... until enough episodes succeed.
+        max_attempts_per_task: give up on a task after this many episodes.
+        image_size_px: stored image side (square, area-resized).
+        camera_names: cameras to store.
+        max_steps: control ticks before an episode is cut off.
+        expert_replan_steps: steps of each expert chunk to execute before querying the expert again.
+        settle_steps: ticks still recorded after the outcome first reports success (the policy sees the end).
+    """
+
+    tasks: tuple[str, ...] = TASKS
+    demos_per_task: int = 60
+    condition: str = "id"
+    first_seed: int = 0
+    max_attempts_per_task: int = 200
+    image_size_px: int = 64
+    camera_names: tuple[str, ...] = ("front", "wrist")
+    max_steps: int = 400
+    expert_replan_steps: int = 1
+    settle_steps: int = 5
+
+    def __post_init__(self) -> None:
+        self.tasks = tuple(self.tasks)
+        self.camera_names = tuple(self.camera_names)
+        if self.demos_per_task < 1:
+            raise ValueError(f"demos_per_task must be >= 1, got {self.demos_per_task}")
+        if self.max_attempts_per_task < self.demos_per_task:
+            raise ValueError("max_attempts_per_task must be >= demos_per_task")
+        if self.image_size_px < 16:
+            raise ValueError(f"image_size_px must be >= 16, got {self.image_size_px}")
+        if self.max_steps < 1 or self.expert_replan_steps < 1 or self.settle_steps < 0:
+            raise ValueError("max_steps and expert_replan_steps must be >= 1 and settle_steps >= 0")
+
+    def key(self) -> dict[str, Any]:
+        """What must match for a cached directory to be reused."""
+        return {
+            "condition": self.condition,
+            "image_size_px": self.image_size_px,
+            "camera_names": list(self.camera_names),
+            "max_steps": self.max_steps,
+            "expert_replan_steps": self.expert_replan_steps,
+            "settle_steps": self.settle_steps,
+        }
+
+
+def record_episode(
+    driver: Any, expert: Any, spec: EpisodeSpec, config: DemoRecordingConfig, rng: np.random.Generator
+) -> EpisodeRecord:
+    """Run the expert closed loop for one episode and keep every (observation, commanded action) pair."""
+    obs = driver.reset(spec)
+    expert.reset()
+    size = config.image_size_px
+    images: dict[str, list[np.ndarray]] = {name: [] for name in config.camera_names}
+    states: list[np.ndarray] = []
+    actions: list[np.ndarray] = []
+    success_step: int | None = None
+    step = 0
+    outcome = None
+    while step < config.max_steps:
+        chunk = expert.sample_chunks(obs, 1, 1.0, rng)[0]
+        for action in chunk[: config.expert_replan_steps]:
+            for name in config.camera_names:
+                images[name].append(resize_rgb(obs.cameras[name].rgb, size))
+            states.append(observation_state(obs))
+            actions.append(np.asarray(action, dtype=np.float32))
+            driver.send_action(np.asarray(action[:6], dtype=np.float64), float(action[6]))
+            driver.wait_for_next_tick()
+            obs = driver.get_observation()
+            step += 1
+            outcome = driver.outcome()
+            if success_step is None and outcome is not None and outcome.success:
+                success_step = step
+            if success_step is not None and step - success_step >= config.settle_steps:
+                break
+            if step >= config.max_steps:
+                break
+        if success_step is not None and step - success_step >= config.settle_steps:
+            break
+    final = driver.outcome() if outcome is None else outcome
+    return EpisodeRecord(
+        task=spec.task,
+        condition=spec.condition,
+        seed=spec.seed,
+        instruction=obs.instruction,
+        images={k: np.stack(v) for k, v in images.items()},
+        state=np.stack(states),
+        action=np.stack(actions),
+        success=bool(success_step is not None and final is not None and final.success),
+        reason=final.reason if final is not None else "no outcome",
+    )
+
+
+def save_episode(record: EpisodeRecord, directory: Path) -> Path:
+    path = directory / record.file_name
+    np.savez_compressed(path, state=record.state, action=record.action, **record.images)
+    return path
+
+
+def _read_index(directory: Path) -> dict[str, Any] | None:
+    path = directory / "index.json"
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text())
+
+
+def _write_index(directory: Path, index: dict[str, Any]) -> None:
+    tmp = directory / "index.json.tmp"
+    tmp.write_text(json.dumps(index, indent=1) + "\n")
+    tmp.replace(directory / "index.json")
+
+
+def record_demonstrations(
+    directory: str | Path,
+    config: DemoRecordingConfig,
+    make_driver: Callable[[], Any],
+    make_expert: Callable[[], Any],
+    progress: Callable[[str], None] | None = None,
+) -> Path:
+    """Record successful expert episodes into `directory`, reusing those already there with the same settings.
+
+    Failed expert episodes are run but not kept. Raises RuntimeError when a task cannot reach
+    `demos_per_task` successes within `max_attempts_per_task` seeds.
+    """
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    index = _read_index(out)
+    if index is None or index.get("format") != FORMAT or index.get("settings") != config.key():
+        index = {
+            "format": FORMAT,
+            "settings": config.key(),
+            "fps": None,
+            "image_size_px": config.image_size_px,
+            "camera_names": list(config.camera_names),
+            "state_names": list(STATE_NAMES),
+            "action_names": list(ACTION_NAMES),
+            "episodes": [],
+            "failed": [],
+        }
+    driver = make_driver()
+    expert = make_expert()
+    driver.connect()
+    index["fps"] = float(driver.control_rate_hz)
+    try:
+        for task in config.tasks:
+            kept = [e for e in index["episodes"] if e["task"] == task and (out / e["file"]).is_file()]
+            tried = {e["seed"] for e in kept} | {f["seed"] for f in index["failed"] if f["task"] == task}
+            seed = config.first_seed
+            attempts = len(tried)
+            while len(kept) < config.demos_per_task:
+                if attempts >= config.max_attempts_per_task:
+                    raise RuntimeError(
+                        f"the expert succeeded on only {len(kept)} of {attempts} '{task}' episodes; "
+                        f"raise max_attempts_per_task or fix the expert"
+                    )
+                if seed in tried:
+                    seed += 1
+                    continue
+                rng = np.random.default_rng([seed, 7])
+                record = record_episode(
+                    driver, expert, EpisodeSpec(task, config.condition, seed), config, rng
+                )
+                attempts += 1
+                if record.success:
+                    save_episode(record, out)
+                    entry = {
+                        "file": record.file_name,
+                        "task": task,
+                        "condition": config.condition,
+                        "seed": seed,
+                        "instruction": record.instruction,
+                        "num_frames": len(record.action),
+                        "reason": record.reason,
+                    }
+                    index["episodes"].append(entry)
+                    kept.append(entry)
+                else:
+                    index["failed"].append({"task": task, "seed": seed, "reason": record.reason})
+                _write_index(out, index)
+                if progress is not None:
+                    progress(
+                        f"{task}: {len(kept)}/{config.demos_per_task} kept, seed {seed}: {record.reason}"
+                    )
+                seed += 1
+    finally:
+        driver.disconnect()
+    _write_index(out, index)
+    return out
+
+
+@dataclass
+class DemoDataset:
+    """All frames of a demonstration directory in memory, with the chunk targets training needs.
+
+    Attributes:
+        images: (N, C, S, S, 3) uint8, cameras in `camera_names` order.
+        state: (N, 7) float32.
+        action: (N, 7) float32.
+        episode_of_frame: (N,) episode index of each frame.
+        episode_end: (E,) one past each episode's last frame index (in N).
+        instructions: (E,) instruction of each episode.
+        tasks: (E,) task of each episode.
+        camera_names: camera order of `images`.
+    """
+
+    images: np.ndarray
+    state: np.ndarray
+    action: np.ndarray
+    episode_of_frame: np.ndarray
+    episode_end: np.ndarray
+    instructions: list[str]
+    tasks: list[str]
+    camera_names: tuple[str, ...]
+    fps: float = 10.0
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.action)
+
+    def chunk_indices(self, frames: np.ndarray, chunk_length: int) -> np.ndarray:
+        """(B, H) frame indices of each frame's next H actions; past its episode's end the last action repeats."""
+        ends = self.episode_end[self.episode_of_frame[frames]]
+        return np.minimum(frames[:, None] + np.arange(chunk_length)[None, :], ends[:, None] - 1)
+
+    def statistics(self) -> dict[str, FloatArray]:
+        return {
+            "state_mean": self.state.mean(0),
+            "state_std": self.state.std(0),
+            "action_mean": self.action.mean(0),
+            "action_std": self.action.std(0),
+        }
+
+
+def load_demonstrations(directory: str | Path, camera_names: Sequence[str] | None = None) -> DemoDataset:
+    """Read every episode listed in `directory/index.json` (in the listed order, so training is deterministic)."""
+    root = Path(directory)
+    index = _read_index(root)
+    if index is None or index.get("format") != FORMAT:
+        raise ValueError(f"{root} holds no {FORMAT} demonstrations (index.json missing or of another format)")
+    cams = tuple(camera_names or index["camera_names"])
+    missing = sorted(set(cams) - set(index["camera_names"]))
+    if missing:
+        raise ValueError(f"{root} has no images of cameras {missing}; it has {index['camera_names']}")
+    images, states, actions, ep_of_frame, ends, instructions, tasks = [], [], [], [], [], [], []
+    total = 0
+    for e, entry in enumerate(index["episodes"]):
+        with np.load(root / entry["file"]) as data:
+            images.append(np.stack([data[c] for c in cams], axis=1))
+            states.append(data["state"])
+            actions.append(data["action"])
+        n = len(actions[-1])
+        total += n
+        ep_of_frame.append(np.full(n, e, dtype=np.int64))
+        ends.append(total)
+        instructions.append(entry["instruction"])
+        tasks.append(entry["task"])
+    if not actions:
+        raise ValueError(f"{root}/index.json lists no episodes")
+    return DemoDataset(
+        images=np.concatenate(images),
+        state=np.concatenate(states).astype(np.float32),
+        action=np.concatenate(actions).astype(np.float32),
+        episode_of_frame=np.concatenate(ep_of_frame),
+        episode_end=np.asarray(ends, dtype=np.int64),
+        instructions=instructions,
+        tasks=tasks,
+        camera_names=cams,
+        fps=float(index.get("fps") or 10.0),
+        meta={k: v for k, v in index.items() if k not in ("episodes", "failed")},
+    )
+
+
+def to_lerobot_dataset(
+    directory: str | Path, root: str | Path, repo_id: str = "local/afi_sim_piper", use_videos: bool = False
+) -> Any:
+    """Convert a demonstration directory into a LeRobotDataset v3 at `root` (no hub access); returns it."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    src = Path(directory)
+    index = _read_index(src)
+    if index is None or index.get("format") != FORMAT:
+        raise ValueError(f"{src} holds no {FORMAT} demonstrations")
+    size = int(index["image_size_px"])
+    image_dtype = "video" if use_videos else "image"
+    features: dict[str, dict[str, Any]] = {
+        f"observation.images.{c}": {
+            "dtype": image_dtype,
+            "shape": (size, size, 3),
+            "names": ["height", "width", "channels"],
+        }
+        for c in index["camera_names"]
+    }
+    features["observation.state"] = {"dtype": "float32", "shape": (7,), "names": list(STATE_NAMES)}
+    features["action"] = {"dtype": "float32", "shape": (7,), "names": list(ACTION_NAMES)}
+    dataset = LeRobotDataset.create(
+        repo_id=repo_id,
+        fps=round(float(index["fps"])),
+        features=features,
+        root=root,
+        robot_type="piper",
+        use_videos=use_videos,
+    )
+    for entry in index["episodes"]:
+        with np.load(src / entry["file"]) as data:
+            arrays = {k: data[k] for k in data.files}
+        for t in range(len(arrays["action"])):
+            frame: dict[str, Any] = {f"observation.images.{c}": arrays[c][t] for c in index["camera_names"]}
+            frame["observation.state"] = arrays["state"][t]
+            frame["action"] = arrays["action"][t]
+            frame["task"] = entry["instruction"]
+            dataset.add_frame(frame)
+        dataset.save_episode()
+    dataset.finalize()
+    return dataset
