@@ -104,6 +104,133 @@ def _runner_client() -> py_trees.blackboard.Client:
     return client
 
 
+class EpisodeRun:
+    """One episode, tick by tick: `start()`, then `tick()` until it returns False, then `finish()`.
+
+    `run_episode` drives it in a loop; `afi step` drives it from the keyboard. `finish()` always stops the arm
+    and closes the log, so call it in a `finally`.
+
+    The episode ends when the robot's success predicate has held for `success_hold_steps` ticks, when the
+    tree's root stops running (SUCCESS or FAILURE), or after `max_steps` ticks.
+    """
+
+    def __init__(
+        self,
+        root: py_trees.behaviour.Behaviour,
+        context: AgentContext,
+        robot: RobotDriver,
+        episode: EpisodeSpec,
+        max_steps: int,
+        run_dir: Path | None = None,
+        watchdog_s: float | None = 2.0,
+        success_hold_steps: int = 3,
+    ) -> None:
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be at least 1, got {max_steps}")
+        self.root, self.context, self.robot, self.episode = root, context, robot, episode
+        self.max_steps, self.run_dir, self.success_hold_steps = max_steps, run_dir, success_hold_steps
+        self.watchdog_s = watchdog_s
+        self.log = TickLog(run_dir)
+        self.safety: SafetyFilter | None = None
+        self.bb = _runner_client()
+        self.steps, self.held, self.success, self.judged_by = 0, 0, False, "none"
+        self.reason = "not started"
+        self.observation: Observation | None = None
+        self._started = time.monotonic()
+
+    def start(self) -> Observation:
+        """Reset the robot and the VLAs, clear the blackboard, anchor the safety filter at the measured state."""
+        self.context.control_period_s = 1.0 / self.robot.control_rate_hz
+        storage = py_trees.blackboard.Blackboard.storage
+        for key in [k for k in storage if k.startswith(NAMESPACE)]:
+            del storage[key]
+        self.robot.connect()
+        self.observation = observation = self.robot.reset(self.episode)
+        for instance_id, plugin in self.context.plugins.items():
+            if self.context.plugin_kinds.get(instance_id) == "vla":
+                plugin.reset()
+        hold = np.append(np.asarray(observation.joint_positions_rad, dtype=float), observation.gripper_opening_m)
+        self.safety = SafetyFilter(
+            self.robot.joint_limits_rad, self.robot.max_joint_step_rad, stop=self.robot.stop, watchdog_s=self.watchdog_s
+        )
+        self.safety.start_from(hold[:6], float(hold[6]))
+        self.bb.set(NAMESPACE + "last_action", hold)
+        self.bb.set(NAMESPACE + "intervention_count", 0)
+        self.reason = f"step limit {self.max_steps} reached"
+        return observation
+
+    def tick(self) -> TickRecord | None:
+        """One control tick: tick the tree, filter and send its action, advance the robot, judge. None when over."""
+        if self.observation is None or self.safety is None:
+            raise RuntimeError("EpisodeRun.start() must be called before tick()")
+        if self.steps >= self.max_steps:
+            return None
+        bb, context = self.bb, self.context
+        context.step = step = self.steps
+        bb.set(NAMESPACE + "observation", self.observation)
+        bb.set(NAMESPACE + "action", None)
+        visited = list(self.root.tick())
+        action = bb.get(NAMESPACE + "action")
+        report = self.safety.filter(action if action is not None else bb.get(NAMESPACE + "last_action"))
+        self.robot.send_action(report.joints_rad, report.gripper_opening_m)
+        sent = np.append(report.joints_rad, report.gripper_opening_m)
+        bb.set(NAMESPACE + "last_action", sent)
+        record = _record(step, self.observation, self.root, visited, sent, report.notes, context)
+        context.events.clear()
+        self.log.write(record)
+        self.steps = step + 1
+        self.robot.wait_for_next_tick()
+        self.observation = self.robot.get_observation()
+        outcome = self.robot.outcome()
+        if outcome is not None:
+            self.judged_by = "simulator"
+            self.held = self.held + 1 if outcome.success else 0
+            self.success = outcome.success
+            self.reason = outcome.reason if self.steps < self.max_steps else f"step limit {self.max_steps}; {outcome.reason}"
+        return record
+
+    @property
+    def over(self) -> bool:
+        return (
+            self.steps >= self.max_steps
+            or self.held >= self.success_hold_steps
+            or self.root.status in (Status.SUCCESS, Status.FAILURE)
+        )
+
+    def finish(self, interrupted_by: BaseException | None = None) -> EpisodeResult:
+        """Stop the arm, close the log and write result.json. Safe to call after any failure."""
+        try:
+            self.robot.stop()
+        finally:
+            if self.safety is not None:
+                self.safety.close()
+            self.root.stop(Status.INVALID)
+            if self.root.status in (Status.SUCCESS, Status.FAILURE):
+                self.reason = f"tree ended with {self.root.status.name}; {self.reason}"
+            if interrupted_by is not None:
+                kind = "interrupted (Ctrl-C)" if isinstance(interrupted_by, KeyboardInterrupt) else (
+                    f"aborted by {type(interrupted_by).__name__}: {interrupted_by}"
+                )  # fmt: skip
+                self.reason = kind
+            count = py_trees.blackboard.Blackboard.storage.get(NAMESPACE + "intervention_count") or 0
+            result = EpisodeResult(
+                success=bool(self.success and interrupted_by is None),
+                reason=self.reason,
+                steps=self.steps,
+                run_dir=str(self.run_dir) if self.run_dir is not None else None,
+                judged_by=self.judged_by,
+                interventions=int(count),
+                wall_s=time.monotonic() - self._started,
+                task=self.episode.task,
+                condition=self.episode.condition,
+                seed=self.episode.seed,
+                interrupted=interrupted_by is not None,
+            )
+            self.log.write_json("result.json", asdict(result))
+            self.log.close()
+        return result
+
+
 def run_episode(
     root: py_trees.behaviour.Behaviour,
     context: AgentContext,
@@ -115,91 +242,18 @@ def run_episode(
     success_hold_steps: int = 3,
     on_tick: Callable[[TickRecord, py_trees.behaviour.Behaviour], None] | None = None,
 ) -> EpisodeResult:
-    """Run one episode of `root` on `robot`; always stops the arm and closes the log, even on Ctrl-C.
-
-    The episode ends when the robot's success predicate has held for `success_hold_steps` ticks, when the tree's
-    root stops running (SUCCESS or FAILURE), or after `max_steps` ticks.
-    """
-    if max_steps < 1:
-        raise ValueError(f"max_steps must be at least 1, got {max_steps}")
-    started = time.monotonic()
-    log = TickLog(run_dir)
-    context.control_period_s = 1.0 / robot.control_rate_hz
-    safety: SafetyFilter | None = None
-    bb = _runner_client()
-    for key in list(py_trees.blackboard.Blackboard.storage):
-        if key.startswith(NAMESPACE):
-            del py_trees.blackboard.Blackboard.storage[key]
-    steps, held, reason, success, interrupted = 0, 0, "step limit reached", False, False
-    judged_by = "none"
+    """Run one episode of `root` on `robot`; always stops the arm and closes the log, even on Ctrl-C."""
+    run = EpisodeRun(root, context, robot, episode, max_steps, run_dir, watchdog_s, success_hold_steps)
     try:
-        robot.connect()
-        observation: Observation = robot.reset(episode)
-        for instance_id, plugin in context.plugins.items():
-            if context.plugin_kinds.get(instance_id) == "vla":
-                plugin.reset()
-        hold = np.append(np.asarray(observation.joint_positions_rad, dtype=float), observation.gripper_opening_m)
-        safety = SafetyFilter(robot.joint_limits_rad, robot.max_joint_step_rad, stop=robot.stop, watchdog_s=watchdog_s)
-        safety.start_from(hold[:6], float(hold[6]))
-        bb.set(NAMESPACE + "last_action", hold)
-        bb.set(NAMESPACE + "intervention_count", 0)
-        for step in range(max_steps):
-            context.step = step
-            bb.set(NAMESPACE + "observation", observation)
-            bb.set(NAMESPACE + "action", None)
-            visited = list(root.tick())
-            action = bb.get(NAMESPACE + "action")
-            report = safety.filter(action if action is not None else bb.get(NAMESPACE + "last_action"))
-            robot.send_action(report.joints_rad, report.gripper_opening_m)
-            sent = np.append(report.joints_rad, report.gripper_opening_m)
-            bb.set(NAMESPACE + "last_action", sent)
-            record = _record(step, observation, root, visited, sent, report.notes, context)
-            context.events.clear()
-            log.write(record)
-            if on_tick is not None:
+        run.start()
+        while not run.over:
+            record = run.tick()
+            if record is not None and on_tick is not None:
                 on_tick(record, root)
-            steps = step + 1
-            robot.wait_for_next_tick()
-            observation = robot.get_observation()
-            outcome = robot.outcome()
-            if outcome is not None:
-                judged_by = "simulator"
-                held = held + 1 if outcome.success else 0
-                success, reason = outcome.success, outcome.reason
-                if held >= success_hold_steps:
-                    break
-            if root.status in (Status.SUCCESS, Status.FAILURE):
-                reason = f"tree ended with {root.status.name}; {reason}"
-                break
-        else:
-            reason = f"step limit {max_steps} reached; {reason}"
-    except KeyboardInterrupt:
-        interrupted, reason = True, "interrupted (Ctrl-C)"
-        raise
     except BaseException as exc:
-        interrupted, reason = True, f"aborted by {type(exc).__name__}: {exc}"
+        run.finish(interrupted_by=exc)
         raise
-    finally:
-        robot.stop()
-        if safety is not None:
-            safety.close()
-        root.stop(Status.INVALID)
-        result = EpisodeResult(
-            success=bool(success and not interrupted),
-            reason=reason,
-            steps=steps,
-            run_dir=str(run_dir) if run_dir is not None else None,
-            judged_by=judged_by,
-            interventions=int(py_trees.blackboard.Blackboard.storage.get(NAMESPACE + "intervention_count") or 0),
-            wall_s=time.monotonic() - started,
-            task=episode.task,
-            condition=episode.condition,
-            seed=episode.seed,
-            interrupted=interrupted,
-        )
-        log.write_json("result.json", asdict(result))
-        log.close()
-    return result
+    return run.finish()
 
 
 def _record(

@@ -48,3 +48,18 @@ def afi_task_decomposers() -> list[PluginSpec]:
             "Pick X -> place/stack/insert into Y from the instruction's wording; 'Avoid Z.' adds avoid phrases.",
         )
     ]
+
+
+@hookimpl
+def afi_kinematics_models() -> list[PluginSpec]:
+    from afi_bt.plugins.kinematics.piper import PiperKinematicsConfig, build_piper_kinematics
+
+    return [
+        PluginSpec(
+            "piper",
+            build_piper_kinematics,
+            PiperKinematicsConfig,
+            "AgileX Piper: batched closed-form modified-DH FK of the tool-centre point (or pytorch-kinematics "
+            "on the shipped URDF) and damped-least-squares IK within the joint limits.",
+        )
+    ]

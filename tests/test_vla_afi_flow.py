@@ -8,8 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
-from afi_bt.interfaces import VLABackbone
 from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import (
     DEFAULT_CHECKPOINT_DIR,
     AfiFlowConfig,
@@ -31,12 +29,14 @@ from afi_bt.plugins.vla.demos import (
     load_demonstrations,
     save_episode,
 )
+
+from afi_bt.interfaces import VLABackbone
 from afi_bt.types import CameraFrame, Observation
 
 TINY = dict(
     chunk_length=6,
     n_action_steps=3,
-    image_size_px=16,
+    image_size_px=32,
     conv_channels=(4, 8, 8, 8),
     image_feature_dim=16,
     state_feature_dim=8,
@@ -48,7 +48,7 @@ TINY = dict(
 )
 
 
-def synthetic_dataset(num_episodes: int = 4, length: int = 12, size: int = 16, seed: int = 0) -> DemoDataset:
+def synthetic_dataset(num_episodes: int = 4, length: int = 12, size: int = 32, seed: int = 0) -> DemoDataset:
     """Episodes whose actions ramp from the state toward a per-episode goal that the front image encodes."""
     rng = np.random.default_rng(seed)
     images, states, actions, ep, ends = [], [], [], [], []
@@ -91,12 +91,16 @@ def observation(size: int = 24, instruction: str = "put the carrot in the pot") 
 @pytest.fixture(scope="module")
 def tiny_trained() -> tuple[AfiFlowModel, list[float]]:
     torch.manual_seed(0)
-    return train(synthetic_dataset(), AfiFlowConfig(**TINY), TrainConfig(steps=150, batch_size=16, warmup_steps=10))
+    return train(
+        synthetic_dataset(),
+        AfiFlowConfig(**TINY),
+        TrainConfig(steps=200, batch_size=16, warmup_steps=10, learning_rate=3e-3),
+    )
 
 
 def test_training_makes_the_loss_fall(tiny_trained: tuple[AfiFlowModel, list[float]]) -> None:
     _, losses = tiny_trained
-    assert np.mean(losses[-20:]) < 0.6 * np.mean(losses[:10])
+    assert np.mean(losses[-20:]) < 0.5 * np.mean(losses[:10])
 
 
 def test_training_is_reproducible_from_the_seed() -> None:
@@ -117,7 +121,9 @@ def test_noise_std_controls_sample_diversity(tiny_trained: tuple[AfiFlowModel, l
     assert np.ptp(narrow, axis=0).max() < 1e-3
 
 
-def test_sampling_is_reproducible_from_the_callers_rng(tiny_trained: tuple[AfiFlowModel, list[float]]) -> None:
+def test_sampling_is_reproducible_from_the_callers_rng(
+    tiny_trained: tuple[AfiFlowModel, list[float]],
+) -> None:
     policy = AfiFlowPolicy(AfiFlowPolicyConfig(), model=tiny_trained[0])
     a = policy.sample_chunks(observation(), 4, 1.0, np.random.default_rng(5))
     b = policy.sample_chunks(observation(), 4, 1.0, np.random.default_rng(5))
@@ -203,7 +209,8 @@ def test_demo_files_round_trip_and_chunks_pad_at_episode_end(tmp_path: Path) -> 
         "image_size_px": 16,
         "camera_names": ["front", "wrist"],
         "episodes": [
-            {"file": r.file_name, "task": r.task, "seed": r.seed, "instruction": r.instruction} for r in records
+            {"file": r.file_name, "task": r.task, "seed": r.seed, "instruction": r.instruction}
+            for r in records
         ],
     }
     (tmp_path / "index.json").write_text(json.dumps(index))
@@ -217,12 +224,16 @@ def test_registry_builds_the_plugin_from_a_checkpoint(tmp_path: Path) -> None:
     from afi_bt.registry import default_registry
 
     save_pretrained(AfiFlowModel(AfiFlowConfig(**TINY)), tmp_path)
-    policy = default_registry().create("vla", "afi_flow", {"checkpoint_path": str(tmp_path), "n_action_steps": 2})
+    policy = default_registry().create(
+        "vla", "afi_flow", {"checkpoint_path": str(tmp_path), "n_action_steps": 2}
+    )
     assert isinstance(policy, VLABackbone)
     assert policy.chunk_length == 6 and policy.n_action_steps == 2
 
 
-@pytest.mark.skipif(not (DEFAULT_CHECKPOINT_DIR / "model.safetensors").is_file(), reason="no shipped checkpoint")
+@pytest.mark.skipif(
+    not (DEFAULT_CHECKPOINT_DIR / "model.safetensors").is_file(), reason="no shipped checkpoint"
+)
 def test_shipped_checkpoint_returns_finite_chunks() -> None:
     policy = AfiFlowPolicy()
     obs = observation(size=64)

@@ -373,7 +373,13 @@ class Score(AFIBehaviour):
             f"winner: waypoint {i + 1}, sample {k + 1} ({probe.sources[k]}), cost {result.best_cost:.2f} "
             f"of {total - len(result.rejected)} valid ({len(result.rejected)} rejected)"
         )
-        self.context.emit(self.name, "winner", self.feedback_message, waypoint=i, sample=k, cost=float(result.best_cost))
+        # The probed EEF trajectories go into the log once per intervention, for the report's candidate picture.
+        trajectories = np.asarray(kinematics.forward_positions(probe.chunks[..., :6]))
+        self.context.emit(
+            self.name, "winner", self.feedback_message, waypoint=i, sample=k, cost=float(result.best_cost),
+            trajectories_m=np.round(trajectories, 4).tolist(), costs=np.round(result.costs, 4).tolist(),
+            waypoints_m=np.round(probe.waypoint_positions_m, 4).tolist(),
+        )  # fmt: skip
         return Status.SUCCESS
 
 

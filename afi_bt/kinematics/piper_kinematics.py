@@ -18,6 +18,8 @@ DType = Literal["float64", "float32"]
 # Below this a DH cosine/sine is an artefact of cos(pi/2) in floating point: treat it as the exact zero it is,
 # so the closed form skips the multiplications instead of adding 6e-17 * x.
 _EXACT_ZERO = 1e-15
+#: Random configurations drawn per unreached target, of which the nearest become IK restarts.
+_RESTART_POOL = 1024
 
 
 def _lin(c1: float, u: Any, c2: float, v: Any) -> Any:
@@ -78,7 +80,8 @@ class PiperKinematics:
         ik_axis_tolerance_rad: when a tool axis is requested, it must also be within this angle.
         ik_axis_weight_m: metres of position error one radian of tool-axis error is worth in the solver.
         ik_max_iterations: Levenberg-Marquardt iterations per start.
-        ik_restarts: extra starts (half near the seed, half uniform in the limits) for unreached targets.
+        ik_restarts: extra starts for unreached targets: half near the seed, half the random in-limit
+            configurations (of `_RESTART_POOL`) whose TCP lies nearest the target.
         ik_restart_spread_rad: standard deviation of the perturbation of the near-seed restarts.
         seed: seeds the restarts' generator, so that a call is reproducible whatever came before it.
     """
@@ -120,6 +123,9 @@ class PiperKinematics:
         self._sin_alpha = snap([math.sin(link.alpha_rad) for link in PIPER_DH])
         self._offsets = np.array([link.theta_offset_rad for link in PIPER_DH])
         self._chain: Any = None
+        if self.dtype == np.float64:
+            # `_cos_sin` uses torch: pay its import (about a second) here rather than in the first FK call.
+            import torch  # noqa: F401
         if backend == "torch":
             self._chain = self._build_torch_chain()
 
@@ -199,7 +205,12 @@ class PiperKinematics:
         d = np.array(self._d, dtype=q.dtype)
         links = np.zeros((*batch, NUM_ARM_JOINTS, 4, 4), dtype=q.dtype)
         links[..., 0, 0], links[..., 0, 1], links[..., 0, 3] = ct, -st, np.array(self._a, dtype=q.dtype)
-        links[..., 1, 0], links[..., 1, 1], links[..., 1, 2], links[..., 1, 3] = st * ca, ct * ca, -sa, -sa * d
+        links[..., 1, 0], links[..., 1, 1], links[..., 1, 2], links[..., 1, 3] = (
+            st * ca,
+            ct * ca,
+            -sa,
+            -sa * d,
+        )
         links[..., 2, 0], links[..., 2, 1], links[..., 2, 2], links[..., 2, 3] = st * sa, ct * sa, ca, ca * d
         links[..., 3, 3] = 1.0
         frames = np.empty_like(links)
@@ -246,7 +257,9 @@ class PiperKinematics:
             `ik_tolerance_m` (and `ik_axis_tolerance_rad` if an axis was asked); do not send those joints.
         """
         axis = None if target_orientation is None else np.asarray(target_orientation, dtype=float)[None]
-        result = self.inverse_positions(np.asarray(target_position_m, dtype=float)[None], seed_joint_positions_rad, axis)
+        result = self.inverse_positions(
+            np.asarray(target_position_m, dtype=float)[None], seed_joint_positions_rad, axis
+        )
         return result.joints_rad[0], bool(result.reached[0]), float(result.error_m[0])
 
     def inverse_positions(
@@ -286,8 +299,13 @@ class PiperKinematics:
             rng = np.random.default_rng(self.seed)
             k = self.ik_restarts
             near = seeds[missing, None, :] + rng.normal(0.0, self.ik_restart_spread_rad, (missing.size, k, 6))
-            uniform = rng.uniform(lower, upper, (missing.size, k, 6))
-            starts = np.where((np.arange(k) < (k + 1) // 2)[None, :, None], near, uniform)
+            # The other starts: of a pool of random in-limit configurations, those whose TCP is nearest the target
+            # (FK of the pool costs microseconds and finds the far branches, e.g. reaching over the shoulder).
+            pool = rng.uniform(lower, upper, (missing.size, _RESTART_POOL, 6))
+            pool_distance = np.linalg.norm(self._positions_numpy(pool) - targets[missing, None], axis=2)
+            nearest = np.argsort(pool_distance, axis=1)[:, :k]
+            sampled = np.take_along_axis(pool, nearest[:, :, None], axis=1)
+            starts = np.where((np.arange(k) < (k + 1) // 2)[None, :, None], near, sampled)
             starts = np.clip(starts, lower, upper).reshape(-1, NUM_ARM_JOINTS)
             rep_axes = None if axes is None else np.repeat(axes[missing], k, axis=0)
             q_r, err_r, ang_r = self._solve(np.repeat(targets[missing], k, axis=0), starts, rep_axes)
@@ -301,7 +319,11 @@ class PiperKinematics:
             score = np.where(ok, distance, 1e6 + cand_err + self.ik_axis_weight_m * cand_ang)
             best = np.argmin(score, axis=1)
             rows = np.arange(missing.size)
-            q[missing], err[missing], ang[missing] = cand_q[rows, best], cand_err[rows, best], cand_ang[rows, best]
+            q[missing], err[missing], ang[missing] = (
+                cand_q[rows, best],
+                cand_err[rows, best],
+                cand_ang[rows, best],
+            )
             reached[missing] = ok[rows, best]
         return IKResult(joints_rad=q, reached=reached, error_m=err, axis_error_rad=ang)
 
@@ -356,14 +378,21 @@ class PiperKinematics:
             t_residual, t_jac, _ = self._residual(trial, targets[idx], sub_axes)
             t_cost = np.einsum("bi,bi->b", t_residual, t_residual)
             better = t_cost < cost[idx]
+            # A start that creeps (accepted steps gaining under a micrometre) sits in a local minimum.
+            creeping = better & (np.sqrt(cost[idx]) - np.sqrt(t_cost) < 1e-6)
             acc = idx[better]
-            q[acc], residual[acc], jac[acc], cost[acc] = trial[better], t_residual[better], t_jac[better], t_cost[better]
+            q[acc], residual[acc], jac[acc], cost[acc] = (
+                trial[better],
+                t_residual[better],
+                t_jac[better],
+                t_cost[better],
+            )
             damping[acc] = np.maximum(damping[acc] * 0.3, 1e-5)
             rej = idx[~better]
             damping[rej] *= 4.0
             moved = np.abs(trial - qa).max(axis=1) > 1e-9
             # Stop a start once it converged, cannot move any more, or the damping says no step helps.
-            active[idx] = (cost[idx] > converged_cost) & moved & (damping[idx] < 1e3)
+            active[idx] = (cost[idx] > converged_cost) & moved & ~creeping & (damping[idx] < 1e3)
         residual, _, tool_axis = self._residual(q, targets, axes)
         err = np.linalg.norm(residual[:, :3], axis=1)
         if axes is None:

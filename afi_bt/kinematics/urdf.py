@@ -212,7 +212,10 @@ def piper_urdf(tcp: bool = True) -> str:
     finger_stroke_m = GRIPPER_MAX_OPENING_M / 2
     for name, sign in zip(FINGER_JOINT_NAMES, (1.0, -1.0), strict=True):
         link = name.removesuffix("_joint")
-        pad = (_origin((0.0, 0.0, FINGER_SIZE_M[2] / 2), (0.0, 0.0, 0.0)), f'<box size="{_vec(FINGER_SIZE_M)}"/>')
+        pad = (
+            _origin((0.0, 0.0, FINGER_SIZE_M[2] / 2), (0.0, 0.0, 0.0)),
+            f'<box size="{_vec(FINGER_SIZE_M)}"/>',
+        )
         lines += _link(link, [pad])
         lines += [
             f'  <joint name="{name}" type="prismatic">',

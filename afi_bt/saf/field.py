@@ -54,14 +54,19 @@ class AffordanceField:
         grid = self.grid
         n = grid.resolution
         inside = grid.contains(p)
-        f = (p - grid.bounds_min_m) / grid.voxel_size_m - 0.5
-        f = np.where(inside[:, None], f, 0.0)
-        np.clip(f, 0.0, n - 1.0, out=f)
-        i0 = np.minimum(f.astype(np.intp), n - 2)
-        t = f - i0
-        base = (i0[:, 0] * n + i0[:, 1]) * n + i0[:, 2]
+        # Column by column: numpy is several times faster on (P,) arrays than on (P, 3) broadcasts.
+        base = np.zeros(len(p), dtype=np.intp)
+        frac = []
+        for axis in range(3):
+            f = (p[:, axis] - grid.bounds_min_m[axis]) * (1.0 / grid.voxel_size_m[axis]) - 0.5
+            f[~inside] = 0.0
+            np.clip(f, 0.0, n - 1.0, out=f)
+            i0 = np.minimum(f.astype(np.intp), n - 2)
+            frac.append(f - i0)
+            base *= n
+            base += i0
         c = self._flat
-        tx, ty, tz = t[:, 0], t[:, 1], t[:, 2]
+        tx, ty, tz = frac
         sy, sx = n, n * n
         # Interpolate along z, then y, then x: 8 gathers, 7 lerps, all on (P,) arrays.
         c00 = c[base] + tz * (c[base + 1] - c[base])
@@ -87,7 +92,8 @@ def resample(values: NDArray[np.floating], source: VoxelGrid, target: VoxelGrid)
     out = np.asarray(values, dtype=np.float32)
     if source == target:
         return out
-    for axis in range(3):
+    # Last axis first: the passes then grow the array in the order that measured fastest here.
+    for axis in (2, 1, 0):
         dst = target.axis_centres()[axis]
         f = (dst - source.bounds_min_m[axis]) / source.voxel_size_m[axis] - 0.5
         np.clip(f, 0.0, source.resolution - 1.0, out=f)

@@ -89,14 +89,37 @@ class VoxelGrid:
 
     def contains(self, points_m: FloatArray) -> NDArray[np.bool_]:
         """(...,) True where a point (..., 3) lies inside the closed box (NaN is never inside)."""
-        p = np.asarray(points_m, dtype=np.float64)
-        return np.all((p >= self.bounds_min_m) & (p <= self.bounds_max_m), axis=-1)
+        p = np.asarray(points_m)
+        inside = np.ones(p.shape[:-1], dtype=bool)
+        # Per-axis columns: numpy is several times faster on (P,) arrays than on (P, 3) broadcasts.
+        for axis in range(3):
+            column = p[..., axis]
+            inside &= (column >= self.bounds_min_m[axis]) & (column <= self.bounds_max_m[axis])
+        return inside
+
+    def flat_indices(self, points_m: FloatArray) -> NDArray[np.intp]:
+        """Flat (C-order) indices of the voxels holding the points (P, 3) inside the box; outside points dropped.
+
+        Points on the upper faces belong to the last voxel.
+        """
+        p = np.asarray(points_m).reshape(-1, 3)
+        n = self.resolution
+        inside = np.ones(len(p), dtype=bool)
+        flat = np.zeros(len(p), dtype=np.intp)
+        dtype = np.float32 if p.dtype == np.float32 else np.float64
+        for axis in range(3):
+            scaled = (p[:, axis] - dtype(self.bounds_min_m[axis])) * dtype(1.0 / self.voxel_size_m[axis])
+            inside &= (scaled >= 0) & (scaled <= n)
+            with np.errstate(invalid="ignore"):
+                index = np.minimum(scaled.astype(np.intp), n - 1)
+            flat *= n
+            flat += index
+        return flat[inside]
 
     def voxel_indices(self, points_m: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
         """Integer voxel (P, 3) holding each point (P, 3), and a (P,) mask of the points inside the box.
 
-        Points on the upper faces belong to the last voxel; indices of outside points are clipped and must be
-        ignored through the mask.
+        Indices of outside points are clipped and must be ignored through the mask.
         """
         p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
         inside = self.contains(p)
@@ -104,13 +127,6 @@ class VoxelGrid:
         scaled = np.where(inside[:, None], scaled, 0.0)
         idx = np.clip(scaled.astype(np.intp), 0, self.resolution - 1)
         return idx, inside
-
-    def flat_indices(self, points_m: FloatArray) -> NDArray[np.intp]:
-        """Flat (C-order) voxel indices of the points (P, 3) inside the box; outside points are dropped."""
-        idx, inside = self.voxel_indices(points_m)
-        idx = idx[inside]
-        n = self.resolution
-        return (idx[:, 0] * n + idx[:, 1]) * n + idx[:, 2]
 
     def occupancy(self, points_m: FloatArray) -> NDArray[np.bool_]:
         """(N, N, N) bool: True for every voxel that holds at least one of the points (P, 3)."""

@@ -46,7 +46,9 @@ class ParallelOptions:
 
     def __post_init__(self) -> None:
         if self.policy == "success_on_selected" and not self.selected:
-            raise ValueError("selected: policy success_on_selected needs `selected`, the names of the children that must succeed")
+            raise ValueError(
+                "selected must list the names of the children that must succeed (policy success_on_selected)"
+            )
         if self.selected and self.policy != "success_on_selected":
             raise ValueError(f"selected is only used with policy success_on_selected, not {self.policy}")
         if self.synchronise and self.policy == "success_on_one":
@@ -127,7 +129,7 @@ class RateLimitOptions:
 
     def __post_init__(self) -> None:
         if (self.period_ticks is None) == (self.rate_hz is None):
-            raise ValueError("period_ticks: give exactly one of period_ticks and rate_hz")
+            raise ValueError("period_ticks or rate_hz: give exactly one of them")
         if self.period_ticks is not None and self.period_ticks < 1:
             raise ValueError(f"period_ticks must be at least 1, got {self.period_ticks}")
         if self.rate_hz is not None and not self.rate_hz > 0:

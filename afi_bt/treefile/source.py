@@ -97,7 +97,9 @@ class _Converter:
             return self._mapping(node, depth)
         if isinstance(node, SequenceNode):
             if node.tag != _SEQ_TAG:
-                self.errors.append(TreeError.at(self.pos(node), None, f"tag '{node.tag}' is not allowed here"))
+                self.errors.append(
+                    TreeError.at(self.pos(node), None, f"tag '{node.tag}' is not allowed here")
+                )
             out = PosList(self.pos(node))
             for item in node.value:
                 out.append(self.convert(item, depth + 1))
@@ -127,7 +129,9 @@ class _Converter:
         for index, (key_node, value_node) in enumerate(node.value):
             key_pos = self.pos(key_node)
             if not isinstance(key_node, ScalarNode):
-                self.errors.append(TreeError.at(key_pos, None, "a mapping key must be a plain word, not a collection"))
+                self.errors.append(
+                    TreeError.at(key_pos, None, "a mapping key must be a plain word, not a collection")
+                )
                 continue
             raw_key = self.convert(key_node, depth + 1)
             key = raw_key if isinstance(raw_key, str) else str(raw_key)
@@ -155,9 +159,13 @@ def load_yaml(path: Path, text: str | None = None) -> Any:
         try:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
-            raise TreeFileError([TreeError(file, 0, 0, None, f"cannot read tree file: {exc.strerror or exc}")]) from exc
+            raise TreeFileError(
+                [TreeError(file, 0, 0, None, f"cannot read tree file: {exc.strerror or exc}")]
+            ) from exc
         except UnicodeDecodeError as exc:
-            raise TreeFileError([TreeError(file, 0, 0, None, f"not a UTF-8 text file: {exc.reason}")]) from exc
+            raise TreeFileError(
+                [TreeError(file, 0, 0, None, f"not a UTF-8 text file: {exc.reason}")]
+            ) from exc
     loader = _Loader(text)
     try:
         node = loader.get_single_node()
@@ -166,13 +174,17 @@ def load_yaml(path: Path, text: str | None = None) -> Any:
         message = exc.problem or str(exc)
         if exc.context and exc.problem:
             message = f"{exc.problem} ({exc.context})"
-        raise TreeFileError([TreeError.at(_mark_pos(file, mark), None, f"malformed YAML: {message}")]) from exc
+        raise TreeFileError(
+            [TreeError.at(_mark_pos(file, mark), None, f"malformed YAML: {message}")]
+        ) from exc
     except yaml.YAMLError as exc:
         raise TreeFileError([TreeError(file, 0, 0, None, f"malformed YAML: {exc}")]) from exc
     finally:
         loader.dispose()
     if node is None:
-        raise TreeFileError([TreeError(file, 1, 1, None, "the file is empty; a tree file starts with `afi_tree: 1`")])
+        raise TreeFileError(
+            [TreeError(file, 1, 1, None, "the file is empty; a tree file starts with `afi_tree: 1`")]
+        )
     converter = _Converter(file, loader)
     data = converter.convert(node)
     if converter.errors:

@@ -81,8 +81,9 @@ class AfiFlowConfig:
             raise ValueError(
                 f"conv_channels must hold 4 channel counts (4 stride-2 layers), got {self.conv_channels}"
             )
-        if self.image_size_px < 16 or self.image_size_px % 16:
-            raise ValueError(f"image_size_px must be a multiple of 16 and >= 16, got {self.image_size_px}")
+        # Four stride-2 layers leave (S/16)^2 cells; a single cell would make GroupNorm degenerate at batch 1.
+        if self.image_size_px < 32 or self.image_size_px % 16:
+            raise ValueError(f"image_size_px must be a multiple of 16 and >= 32, got {self.image_size_px}")
         if self.action_dim != ACTION_DIM:
             raise ValueError(f"action_dim must be {ACTION_DIM} (6 joints + gripper), got {self.action_dim}")
         if self.num_inference_steps < 1:

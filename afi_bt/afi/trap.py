@@ -1,0 +1,91 @@
+"""Memory-trap detection: the paper's dual criterion on the EEF history (stuck AND far from the target)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from afi_bt.types import FloatArray
+
+
+@dataclass(frozen=True)
+class TrapCheck:
+    """The verdict of one trap check, with the numbers that decided it.
+
+    Attributes:
+        trapped: both criteria hold: the EEF moved less than eps_stuck over the window and is farther than
+            eps_far from the target centroid.
+        displacement_m: ||p_t - p_(t - window)||, m; NaN while the history does not cover the window.
+        distance_m: ||p_t - c_target||, m; NaN without a target centroid or history.
+        window_filled: the history reaches back at least `window_s` from its last sample.
+        reason: one sentence for a behaviour's feedback message.
+    """
+
+    trapped: bool
+    displacement_m: float
+    distance_m: float
+    window_filled: bool
+    reason: str
+
+
+def detect_memory_trap(
+    times_s: FloatArray,
+    positions_m: FloatArray,
+    target_centroid_m: FloatArray | None,
+    window_s: float,
+    eps_stuck_m: float,
+    eps_far_m: float,
+) -> TrapCheck:
+    """Check the dual criterion at the newest sample of an EEF history.
+
+    p_t is the last position; p_(t - window) the newest sample at least `window_s` older (so the compared span
+    always covers the whole window). Trapped iff displacement < eps_stuck_m AND distance > eps_far_m. Never
+    trapped while the history is shorter than the window or when there is no target centroid: stillness
+    alone (grasping, waiting) is no evidence of a trap.
+
+    Args:
+        times_s: (T,) non-decreasing sample times, s.
+        positions_m: (T, 3) EEF positions, m, base frame.
+        target_centroid_m: (3,) the stage target's centroid, or None when the target is not seen.
+        window_s: Delta t, s (> 0).
+        eps_stuck_m: displacement threshold, m.
+        eps_far_m: distance-to-target threshold, m.
+    """
+    times = np.asarray(times_s, dtype=np.float64).reshape(-1)
+    positions = np.asarray(positions_m, dtype=np.float64)
+    if positions.shape != (len(times), 3):
+        raise ValueError(f"positions_m must be ({len(times)}, 3) to match times_s, got {positions.shape}")
+    if not window_s > 0:
+        raise ValueError(f"window_s must be > 0 s, got {window_s}")
+    if not (eps_stuck_m >= 0 and eps_far_m >= 0):
+        raise ValueError(f"eps_stuck_m and eps_far_m must be >= 0 m, got {eps_stuck_m} and {eps_far_m}")
+    if len(times) > 1 and np.any(np.diff(times) < 0):
+        raise ValueError("times_s must be non-decreasing (oldest sample first)")
+    nan = float("nan")
+    if len(times) == 0:
+        return TrapCheck(False, nan, nan, False, f"no EEF history yet (window {window_s:.2f} s)")
+    now = positions[-1]
+    distance = nan if target_centroid_m is None else float(np.linalg.norm(now - np.asarray(target_centroid_m)))
+    covered = float(times[-1] - times[0])
+    # The newest sample that is at least window_s older than the last one.
+    earlier = int(np.searchsorted(times, times[-1] - window_s, side="right")) - 1
+    if earlier < 0:
+        return TrapCheck(
+            False, nan, distance, False, f"history covers {covered:.2f} s of the {window_s:.2f} s window"
+        )
+    displacement = float(np.linalg.norm(now - positions[earlier]))
+    span = float(times[-1] - times[earlier])
+    moved = f"moved {displacement:.3f} m in {span:.2f} s"
+    if target_centroid_m is None:
+        return TrapCheck(False, displacement, nan, True, f"{moved}; no target centroid, cannot judge a trap")
+    far = f"{distance:.3f} m from the target"
+    if displacement >= eps_stuck_m:
+        return TrapCheck(False, displacement, distance, True, f"{moved} (>= eps_stuck {eps_stuck_m:.3f} m): moving")
+    if distance <= eps_far_m:
+        return TrapCheck(
+            False, displacement, distance, True, f"stuck ({moved}) but {far} (<= eps_far {eps_far_m:.3f} m): near the goal"
+        )
+    return TrapCheck(
+        True, displacement, distance, True, f"stuck ({moved} < {eps_stuck_m:.3f} m) and {far} (> {eps_far_m:.3f} m): trap"
+    )

@@ -1,0 +1,228 @@
+"""Success rates over trees x tasks x conditions x seeds, stored episode by episode so a killed run resumes."""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import sqlite3
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+#: The simulated Piper's tasks and conditions (the command-line contract of DESIGN.md).
+TASKS = ("place_carrot", "remove_lid", "slot_pen", "stack_tape")
+CONDITIONS = ("id", "position", "color", "task", "background")
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """The 95% Wilson score interval of a success rate (sensible at 0/n and n/n, unlike the normal one)."""
+    if trials == 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass(frozen=True)
+class EpisodeKey:
+    """One episode of an evaluation: which tree (with its overrides) on which scene."""
+
+    tree: str
+    overrides: tuple[str, ...]
+    task: str
+    condition: str
+    seed: int
+
+    @property
+    def label(self) -> str:
+        return self.tree + "".join(f" --set {o}" for o in self.overrides)
+
+
+@dataclass
+class Cell:
+    """Successes over trials for one tree on one task under one condition."""
+
+    tree: str
+    task: str
+    condition: str
+    trials: int
+    successes: int
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.trials if self.trials else float("nan")
+
+    def as_dict(self) -> dict[str, Any]:
+        low, high = wilson_interval(self.successes, self.trials)
+        return {
+            "tree": self.tree,
+            "task": self.task,
+            "condition": self.condition,
+            "trials": self.trials,
+            "successes": self.successes,
+            "success_rate": self.rate,
+            "ci95": [round(low, 4), round(high, 4)],
+        }
+
+
+class ResultStore:
+    """An SQLite file with one row per finished episode; a row is written (and committed) the moment it ends."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self._db = sqlite3.connect(path)
+        self._db.execute(
+            "CREATE TABLE IF NOT EXISTS episodes (tree TEXT, task TEXT, condition TEXT, seed INTEGER, "
+            "success INTEGER, steps INTEGER, interventions INTEGER, wall_s REAL, reason TEXT, "
+            "PRIMARY KEY (tree, task, condition, seed))"
+        )
+        self._db.commit()
+
+    def done(self) -> set[tuple[str, str, str, int]]:
+        return {tuple(row) for row in self._db.execute("SELECT tree, task, condition, seed FROM episodes")}  # type: ignore[misc]
+
+    def add(self, key: EpisodeKey, result: dict[str, Any]) -> None:
+        # INSERT OR IGNORE: an episode that was somehow run twice still counts once.
+        self._db.execute(
+            "INSERT OR IGNORE INTO episodes VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (key.label, key.task, key.condition, key.seed, int(result["success"]), result["steps"],
+             result["interventions"], result["wall_s"], result["reason"]),
+        )  # fmt: skip
+        self._db.commit()
+
+    def cells(self, keys: Iterable[EpisodeKey]) -> list[Cell]:
+        wanted: dict[tuple[str, str, str], set[int]] = {}
+        for key in keys:
+            wanted.setdefault((key.label, key.task, key.condition), set()).add(key.seed)
+        cells = []
+        for (tree, task, condition), seeds in wanted.items():
+            marks = ",".join("?" * len(seeds))
+            rows = self._db.execute(
+                f"SELECT success FROM episodes WHERE tree=? AND task=? AND condition=? AND seed IN ({marks})",
+                (tree, task, condition, *sorted(seeds)),
+            ).fetchall()
+            cells.append(Cell(tree, task, condition, len(rows), sum(r[0] for r in rows)))
+        return cells
+
+    def close(self) -> None:
+        self._db.close()
+
+
+# -- workers ------------------------------------------------------------------------------------------------------
+
+_BUILT: dict[tuple[str, tuple[str, ...]], tuple[Any, Any]] = {}
+
+
+def run_one(key: EpisodeKey, run_root: str | None = None) -> dict[str, Any]:
+    """Run one episode in this process (trees and their plugins are built once per process and reused)."""
+    from afi_bt.episodes import default_run_dir, load_definition, run_tree_episode
+    from afi_bt.treefile import build_tree
+    from afi_bt.types import EpisodeSpec
+
+    cache_key = (key.tree, key.overrides)
+    if cache_key not in _BUILT:
+        definition = load_definition(key.tree, key.overrides)
+        _BUILT[cache_key] = (definition, build_tree(definition))
+    definition, built = _BUILT[cache_key]
+    spec = EpisodeSpec(key.task, key.condition, key.seed, definition.episode.get("instruction"))
+    run_dir = default_run_dir(Path(run_root), definition.name, spec) if run_root else None
+    result = run_tree_episode(definition, spec, run_dir, built=built)
+    return {k: getattr(result, k) for k in ("success", "steps", "interventions", "wall_s", "reason")}
+
+
+def _worker(item: tuple[EpisodeKey, str | None]) -> tuple[EpisodeKey, dict[str, Any]]:
+    key, run_root = item
+    return key, run_one(key, run_root)
+
+
+def episode_keys(
+    trees: Sequence[str], tasks: Sequence[str], conditions: Sequence[str], trials: int, first_seed: int,
+    overrides: Sequence[str] = (),
+) -> list[EpisodeKey]:  # fmt: skip
+    return [
+        EpisodeKey(tree, tuple(overrides), task, condition, first_seed + i)
+        for tree in trees
+        for task in tasks
+        for condition in conditions
+        for i in range(trials)
+    ]
+
+
+def _run_pending(
+    pending: list[EpisodeKey], workers: int, run_root: str | None
+) -> Iterator[tuple[EpisodeKey, dict[str, Any]]]:
+    items = [(key, run_root) for key in pending]
+    if workers <= 1:
+        for item in items:
+            yield _worker(item)
+        return
+    # Spawned workers: no state inherited from the parent (MuJoCo contexts, torch threads) to go wrong.
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        yield from pool.imap_unordered(_worker, items)
+
+
+def evaluate(
+    trees: Sequence[str],
+    tasks: Sequence[str] | None,
+    conditions: Sequence[str] | None,
+    trials: int,
+    first_seed: int = 0,
+    overrides: Sequence[str] = (),
+    out: Path | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    keep_runs: bool = False,
+) -> list[Cell]:
+    """Run every episode not yet in `out`/results.sqlite and return the cells (stored episodes included)."""
+    if trials < 1:
+        raise ValueError(f"--trials must be at least 1, got {trials}")
+    keys = episode_keys(trees, tasks or TASKS, conditions or CONDITIONS, trials, first_seed, overrides)
+    out = out or Path("runs") / "eval"
+    store = ResultStore(out / "results.sqlite")
+    try:
+        done = store.done()
+        pending = [k for k in keys if (k.label, k.task, k.condition, k.seed) not in done]
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(keys), initial=len(keys) - len(pending), desc="episodes", unit="ep")
+        run_root = str(out / "runs") if keep_runs else None
+        for key, result in _run_pending(pending, workers, run_root):
+            store.add(key, result)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"{key.task}/{key.condition} s{key.seed} {'ok' if result['success'] else 'fail'}")
+        if bar is not None:
+            bar.close()
+        return store.cells(keys)
+    finally:
+        store.close()
+
+
+def format_table(cells: Sequence[Cell]) -> str:
+    """A Markdown table like the paper's Table 1: successes/trials per condition, the average, and the 95% CI."""
+    conditions = [c for c in CONDITIONS if any(cell.condition == c for cell in cells)]
+    conditions += sorted({cell.condition for cell in cells} - set(conditions))
+    rows: dict[tuple[str, str], dict[str, Cell]] = {}
+    for cell in cells:
+        rows.setdefault((cell.task, cell.tree), {})[cell.condition] = cell
+    lines = [
+        "| Task | Tree | " + " | ".join(conditions) + " | Average |",
+        "| --- | --- | " + " | ".join("---" for _ in conditions) + " | --- |",
+    ]
+    for (task, tree), by_condition in rows.items():
+        parts = []
+        for condition in conditions:
+            cell = by_condition.get(condition)
+            parts.append(f"{cell.successes}/{cell.trials}" if cell else "-")
+        total_s = sum(c.successes for c in by_condition.values())
+        total_n = sum(c.trials for c in by_condition.values())
+        low, high = wilson_interval(total_s, total_n)
+        average = f"{100 * total_s / total_n:.1f}% [{100 * low:.0f}, {100 * high:.0f}]" if total_n else "-"
+        lines.append(f"| {task} | {tree} | " + " | ".join(parts) + f" | {average} |")
+    return "\n".join(lines)

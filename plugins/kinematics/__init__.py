@@ -1,0 +1,1 @@
+"""Kinematics plugins: forward and inverse kinematics per robot arm."""

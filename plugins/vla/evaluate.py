@@ -1,0 +1,213 @@
+"""Evaluate a VLA alone on the simulator: closed-loop rollouts (query a chunk, execute its head, re-query)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from afi_bt.kinematics.piper_description import dh_tcp_position
+from afi_bt.types import EpisodeSpec, FloatArray
+
+
+@dataclass
+class Rollout:
+    """One closed-loop episode of a policy.
+
+    Attributes:
+        spec: the episode.
+        success: the driver's verdict at the end.
+        reason: the driver's why.
+        steps: control ticks executed.
+        eef_path_m: (T, 3) tool-centre-point positions, base frame, one per tick (from the measured joints).
+        target_path_m: (T, 3) the stage target's position per tick where the driver reports it, else empty.
+    """
+
+    spec: EpisodeSpec
+    success: bool
+    reason: str
+    steps: int
+    eef_path_m: FloatArray
+    target_path_m: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+def _target_position(extras: dict[str, Any]) -> FloatArray | None:
+    """The privileged stage-target position a simulator may publish in `Observation.extras`."""
+    for key in ("target_position_m", "stage_target_position_m", "target_object_position_m"):
+        if key in extras and extras[key] is not None:
+            return np.asarray(extras[key], dtype=float).reshape(3)
+    return None
+
+
+def rollout(
+    driver: Any,
+    policy: Any,
+    spec: EpisodeSpec,
+    n_action_steps: int,
+    max_steps: int,
+    noise_std: float = 1.0,
+    stop_on_success: bool = True,
+) -> Rollout:
+    """Run `policy` on `driver` for one episode: sample one chunk, execute its first `n_action_steps`, repeat.
+
+    The episode ends after `max_steps` ticks, or as soon as the driver's outcome reports success when
+    `stop_on_success`. The sampling noise comes from a generator seeded by the episode seed.
+    """
+    rng = np.random.default_rng([spec.seed, 1])
+    obs = driver.reset(spec)
+    policy.reset()
+    eef, target = [dh_tcp_position(obs.joint_positions_rad)], []
+    t0 = _target_position(obs.extras)
+    if t0 is not None:
+        target.append(t0)
+    steps = 0
+    outcome = None
+    while steps < max_steps:
+        chunk = policy.sample_chunks(obs, 1, noise_std, rng)[0]
+        for action in chunk[:n_action_steps]:
+            driver.send_action(np.asarray(action[:6], dtype=float), float(action[6]))
+            driver.wait_for_next_tick()
+            obs = driver.get_observation()
+            steps += 1
+            eef.append(dh_tcp_position(obs.joint_positions_rad))
+            tp = _target_position(obs.extras)
+            if tp is not None:
+                target.append(tp)
+            if stop_on_success:
+                outcome = driver.outcome()
+                if outcome is not None and outcome.success:
+                    break
+            if steps >= max_steps:
+                break
+        if outcome is not None and outcome.success:
+            break
+    final = driver.outcome()
+    return Rollout(
+        spec=spec,
+        success=bool(final is not None and final.success),
+        reason=final.reason if final is not None else "no outcome",
+        steps=steps,
+        eef_path_m=np.asarray(eef),
+        target_path_m=np.asarray(target) if target else np.zeros((0, 3)),
+    )
+
+
+@dataclass
+class EvalCell:
+    """Successes of one policy on one task under one condition."""
+
+    task: str
+    condition: str
+    trials: int
+    successes: int
+    rollouts: list[Rollout] = field(default_factory=list, repr=False)
+
+    def as_json(self) -> dict[str, Any]:
+        return {
+            "task": self.task,
+            "condition": self.condition,
+            "trials": self.trials,
+            "successes": self.successes,
+            "success_rate": self.successes / self.trials if self.trials else 0.0,
+            "reasons": [r.reason for r in self.rollouts],
+        }
+
+
+def evaluate_policy(
+    driver: Any,
+    policy: Any,
+    task: str,
+    condition: str,
+    seeds: Sequence[int],
+    n_action_steps: int,
+    max_steps: int,
+    noise_std: float = 1.0,
+) -> EvalCell:
+    """Closed-loop rollouts of `policy` on `task` x `condition` for every seed; successes judged by the driver."""
+    rollouts = [
+        rollout(driver, policy, EpisodeSpec(task, condition, int(s)), n_action_steps, max_steps, noise_std)
+        for s in seeds
+    ]
+    return EvalCell(task, condition, len(rollouts), sum(r.success for r in rollouts), rollouts)
+
+
+def plot_eef_paths(cells: Sequence[EvalCell], path: str, title: str = "") -> None:
+    """Top-down (x, y) EEF paths of each cell's rollouts, with the target's start (o) and end (x) positions."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(cells), figsize=(5 * len(cells), 4.5), squeeze=False)
+    for ax, cell in zip(axes[0], cells, strict=True):
+        for r in cell.rollouts:
+            colour = "tab:green" if r.success else "tab:red"
+            ax.plot(r.eef_path_m[:, 0], r.eef_path_m[:, 1], color=colour, alpha=0.6, lw=1)
+            if len(r.target_path_m):
+                ax.plot(*r.target_path_m[0, :2], "o", color="k", ms=4)
+        ax.set_title(f"{cell.task} / {cell.condition}: {cell.successes}/{cell.trials}")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m afi_bt.plugins.vla.evaluate --task T --condition C ...`: print one JSON object per cell."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="evaluate", description="Closed-loop success of a VLA alone.")
+    parser.add_argument("--vla", default="afi_flow")
+    parser.add_argument("--checkpoint", default="")
+    parser.add_argument("--task", nargs="+", default=["place_carrot"])
+    parser.add_argument("--condition", nargs="+", default=["id", "position"])
+    parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument("--first-seed", type=int, default=1000)
+    parser.add_argument("--n-action-steps", type=int, default=0)
+    parser.add_argument("--max-steps", type=int, default=0, help="0 = the driver's episode length")
+    parser.add_argument("--noise-std", type=float, default=1.0)
+    parser.add_argument("--plot", default="", help="save EEF paths of each task's cells to this PNG prefix")
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args(argv)
+
+    import torch
+
+    from afi_bt.registry import default_registry
+
+    torch.set_num_threads(args.threads)
+    registry = default_registry()
+    params = {"checkpoint_path": args.checkpoint} if args.checkpoint else {}
+    policy = registry.create("vla", args.vla, params)
+    driver = registry.create("robot", "sim_piper", {})
+    driver.connect()
+    n_steps = args.n_action_steps or getattr(policy, "n_action_steps", policy.chunk_length)
+    max_steps = args.max_steps or int(getattr(driver, "max_episode_steps", 300))
+    seeds = range(args.first_seed, args.first_seed + args.trials)
+    try:
+        for task in args.task:
+            cells = []
+            for condition in args.condition:
+                cell = evaluate_policy(
+                    driver, policy, task, condition, seeds, n_steps, max_steps, args.noise_std
+                )
+                cells.append(cell)
+                print(json.dumps(cell.as_json()), flush=True)
+            if args.plot:
+                plot_eef_paths(cells, f"{args.plot}{task}.png", title=f"{args.vla} alone")
+    finally:
+        driver.disconnect()
+    sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

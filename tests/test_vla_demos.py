@@ -1,0 +1,53 @@
+"""Tests of the demonstration format's conversion to a LeRobotDataset v3."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from afi_bt.plugins.vla.demos import FORMAT, EpisodeRecord, save_episode, to_lerobot_dataset
+
+
+@pytest.mark.slow
+def test_conversion_to_lerobot_dataset_reads_back(tmp_path: Path) -> None:
+    pytest.importorskip("datasets", reason="needs lerobot[dataset]")
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    rng = np.random.default_rng(0)
+    entries = []
+    for seed, n in ((0, 4), (1, 3)):
+        record = EpisodeRecord(
+            task="place_carrot",
+            condition="id",
+            seed=seed,
+            instruction="put the carrot in the pot",
+            images={c: rng.integers(0, 255, (n, 32, 32, 3), dtype=np.uint8) for c in ("front", "wrist")},
+            state=rng.standard_normal((n, 7)).astype(np.float32),
+            action=rng.standard_normal((n, 7)).astype(np.float32),
+            success=True,
+            reason="ok",
+        )
+        save_episode(record, demos)
+        entries.append(
+            {"file": record.file_name, "task": record.task, "seed": seed, "instruction": record.instruction}
+        )
+    index = {
+        "format": FORMAT,
+        "fps": 10.0,
+        "image_size_px": 32,
+        "camera_names": ["front", "wrist"],
+        "episodes": entries,
+    }
+    (demos / "index.json").write_text(json.dumps(index))
+    to_lerobot_dataset(demos, tmp_path / "lerobot", repo_id="local/test")
+    dataset = LeRobotDataset("local/test", root=tmp_path / "lerobot")
+    assert len(dataset) == 7 and dataset.meta.total_episodes == 2
+    frame = dataset[5]
+    assert frame["task"] == "put the carrot in the pot"
+    assert tuple(frame["observation.images.wrist"].shape) == (3, 32, 32)
+    with np.load(demos / entries[1]["file"]) as data:
+        np.testing.assert_allclose(frame["action"].numpy(), data["action"][1], rtol=1e-6)

@@ -1,0 +1,23 @@
+afi_tree: 1
+name: afi_intervention
+description: >
+  The intervention branch of AFI (paper Sec. 4): detect a memory trap, roll back to the lowest-cost recent
+  position, sample low-cost waypoints, probe the VLA at each, score its chunks by cumulative SAF cost, commit.
+plugins:
+  vla: {kind: vla, type: afi_flow}
+  kinematics: {kind: kinematics, type: piper}
+tree:
+  sequence:
+    name: Intervene
+    memory: true
+    children:
+      - behaviour: TrapMonitor
+        params: {window_s: 1.5, eps_stuck_m: 0.01, eps_far_m: 0.08, max_interventions: 3}
+      - behaviour: Rollback
+      - behaviour: SampleWaypoints
+        params: {count: 10, radius_m: 0.12}
+      - behaviour: ProbeVLA
+        params: {vlas: [vla], num_samples: 8, noise_std: 1.5}
+      - behaviour: Score
+      - behaviour: Commit
+        params: {execute_steps: 16}
