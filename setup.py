@@ -6,7 +6,12 @@ afi_bt namespace: a user's site-packages gets `afi_bt.plugins`, never a top-leve
 
 from setuptools import find_packages, setup
 
-FOLDERS = {"afi_bt": "afi_bt", "afi_bt.plugins": "plugins", "afi_bt.robots": "robots", "afi_bt.trees": "trees"}
+FOLDERS = {
+    "afi_bt": "afi_bt",
+    "afi_bt.plugins": "plugins",
+    "afi_bt.robots": "robots",
+    "afi_bt.trees": "trees",
+}
 
 packages: list[str] = []
 for package, folder in FOLDERS.items():

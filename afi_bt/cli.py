@@ -24,19 +24,27 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="afi", description="Affordance Field Intervention as a behaviour tree around a VLA.")
+    parser = _Parser(
+        prog="afi", description="Affordance Field Intervention as a behaviour tree around a VLA."
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="run one episode of a tree (default: AFI, place_carrot, position shift)")
-    run.add_argument("tree", nargs="?", default=None, help="a shipped tree name (afi, baseline, expert, ...) or a path")
+    run.add_argument(
+        "tree", nargs="?", default=None, help="a shipped tree name (afi, baseline, expert, ...) or a path"
+    )
     run.add_argument("--task", default=None)
     run.add_argument("--condition", default=None)
     run.add_argument("--seed", type=int, default=None)
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE")
     run.add_argument("--max-steps", type=int, default=None)
-    run.add_argument("--out", type=Path, default=Path("runs"), help="folder for run directories (default: runs/)")
+    run.add_argument(
+        "--out", type=Path, default=Path("runs"), help="folder for run directories (default: runs/)"
+    )
     run.add_argument("--quiet", action="store_true", help="no live tick display")
-    run.add_argument("--json", action="store_true", help="end with one JSON object (success, steps, run_dir, ...)")
+    run.add_argument(
+        "--json", action="store_true", help="end with one JSON object (success, steps, run_dir, ...)"
+    )
 
     plugins = sub.add_parser("plugins", help="list every plugin kind, name, package and parameters")
     plugins.add_argument("--json", action="store_true")
@@ -44,12 +52,16 @@ def _parser() -> argparse.ArgumentParser:
     validate = sub.add_parser("validate", help="check tree files; exit 0 when all are valid, 2 otherwise")
     validate.add_argument("files", nargs="+")
 
-    bench = sub.add_parser("bench", help="performance benchmarks (medians, with the reference in the same run)")
+    bench = sub.add_parser(
+        "bench", help="performance benchmarks (medians, with the reference in the same run)"
+    )
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--repeats", type=int, default=30)
     bench.add_argument("--only", action="append", default=[], help="saf, scoring, fk, tick, sim (repeatable)")
 
-    decompose = sub.add_parser("decompose", help="show the stages the rule-based decomposer makes of an instruction")
+    decompose = sub.add_parser(
+        "decompose", help="show the stages the rule-based decomposer makes of an instruction"
+    )
     decompose.add_argument("instruction")
     decompose.add_argument("--decomposer", default="rule_based")
     decompose.add_argument("--json", action="store_true")
@@ -65,7 +77,9 @@ def _parser() -> argparse.ArgumentParser:
     replay.add_argument("run_dir", type=Path)
     replay.add_argument("--step", action="store_true", help="wait for <enter> after each tick (q quits)")
 
-    report = sub.add_parser("report", help="write the figures of a run directory (SAF cost, probed candidates)")
+    report = sub.add_parser(
+        "report", help="write the figures of a run directory (SAF cost, probed candidates)"
+    )
     report.add_argument("run_dir", type=Path)
 
     evaluate = sub.add_parser("eval", help="success rates: trees x tasks x conditions x seeds")
@@ -76,8 +90,12 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seed", type=int, default=0, help="first seed; trial i uses seed + i")
     evaluate.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE")
     evaluate.add_argument("--workers", type=int, default=1, help="parallel worker processes")
-    evaluate.add_argument("--out", type=Path, default=Path("runs/eval"), help="result store (resumes from it)")
-    evaluate.add_argument("--keep-runs", action="store_true", help="keep each episode's run directory under --out")
+    evaluate.add_argument(
+        "--out", type=Path, default=Path("runs/eval"), help="result store (resumes from it)"
+    )
+    evaluate.add_argument(
+        "--keep-runs", action="store_true", help="keep each episode's run directory under --out"
+    )
     evaluate.add_argument("--json", action="store_true")
     return parser
 
@@ -157,7 +175,10 @@ class _LiveTicks:
             print(f"[{record.step:4d} {record.time_s:6.1f}s] {branch}: {feedback}", file=self.stream)
             self._last_branch = branch
         for event in record.events:
-            print(f"[{record.step:4d} {record.time_s:6.1f}s] ** {event['kind']}: {event['message']}", file=self.stream)
+            print(
+                f"[{record.step:4d} {record.time_s:6.1f}s] ** {event['kind']}: {event['message']}",
+                file=self.stream,
+            )
         for note in record.safety:
             print(f"[{record.step:4d} {record.time_s:6.1f}s] safety: {note}", file=self.stream)
 

@@ -83,7 +83,8 @@ class ResultStore:
         self._db.commit()
 
     def done(self) -> set[tuple[str, str, str, int]]:
-        return {tuple(row) for row in self._db.execute("SELECT tree, task, condition, seed FROM episodes")}  # type: ignore[misc]
+        rows = self._db.execute("SELECT tree, task, condition, seed FROM episodes")
+        return {(str(t), str(k), str(c), int(s)) for t, k, c, s in rows}
 
     def add(self, key: EpisodeKey, result: dict[str, Any]) -> None:
         # INSERT OR IGNORE: an episode that was somehow run twice still counts once.
@@ -196,7 +197,9 @@ def evaluate(
             store.add(key, result)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix_str(f"{key.task}/{key.condition} s{key.seed} {'ok' if result['success'] else 'fail'}")
+                bar.set_postfix_str(
+                    f"{key.task}/{key.condition} s{key.seed} {'ok' if result['success'] else 'fail'}"
+                )
         if bar is not None:
             bar.close()
         return store.cells(keys)
@@ -218,8 +221,8 @@ def format_table(cells: Sequence[Cell]) -> str:
     for (task, tree), by_condition in rows.items():
         parts = []
         for condition in conditions:
-            cell = by_condition.get(condition)
-            parts.append(f"{cell.successes}/{cell.trials}" if cell else "-")
+            found = by_condition.get(condition)
+            parts.append(f"{found.successes}/{found.trials}" if found else "-")
         total_s = sum(c.successes for c in by_condition.values())
         total_n = sum(c.trials for c in by_condition.values())
         low, high = wilson_interval(total_s, total_n)

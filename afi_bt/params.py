@@ -74,7 +74,9 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
         allowed = [str(a) for a in typing.get_args(tp)]
         if value not in typing.get_args(tp):
             raise ParameterError(
-                f"parameter '{key}': {value!r} is not one of {allowed}", key=key, choices=closest_first(str(value), allowed)
+                f"parameter '{key}': {value!r} is not one of {allowed}",
+                key=key,
+                choices=closest_first(str(value), allowed),
             )
         return value
     if origin in (tuple, list):
@@ -87,7 +89,9 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
             return tuple(_coerce(v, args[0], key) for v in value)
         if origin is tuple and args:
             if len(args) != len(value):
-                raise ParameterError(f"parameter '{key}': expected {len(args)} values, got {len(value)}", key=key)
+                raise ParameterError(
+                    f"parameter '{key}': expected {len(args)} values, got {len(value)}", key=key
+                )
             return tuple(_coerce(v, a, key) for v, a in zip(value, args, strict=True))
         inner = args[0] if args else Any
         return [_coerce(v, inner, key) for v in value]
@@ -179,8 +183,8 @@ def build_params(cls: type, values: Mapping[str, Any] | None) -> Any:
     except (ValueError, TypeError) as exc:
         # Validation in __post_init__ says what is wrong; find the key it names, if any.
         message = str(exc)
-        key = next((k for k in fields if f"'{k}'" in message or message.startswith(k)), None)
-        raise ParameterError(f"{cls.__name__}: {message}", key=key) from exc
+        culprit = next((k for k in fields if f"'{k}'" in message or message.startswith(k)), None)
+        raise ParameterError(f"{cls.__name__}: {message}", key=culprit) from exc
 
 
 def describe_params(cls: type | None) -> list[ParamInfo]:
@@ -207,4 +211,6 @@ def describe_params(cls: type | None) -> list[ParamInfo]:
 
 def params_as_dict(params: Any) -> dict[str, Any]:
     """A parameter dataclass as a plain dict (for logs and JSON)."""
-    return dataclasses.asdict(params) if dataclasses.is_dataclass(params) else {}
+    if dataclasses.is_dataclass(params) and not isinstance(params, type):
+        return dataclasses.asdict(params)
+    return {}

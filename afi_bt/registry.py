@@ -12,7 +12,7 @@ from typing import Any
 import pluggy
 
 from afi_bt import hookspecs
-from afi_bt.params import ParamInfo, ParameterError, build_params, closest_first, describe_params
+from afi_bt.params import ParameterError, ParamInfo, build_params, closest_first, describe_params
 
 #: Plugin kind -> the hook that registers it. The kind names are what YAML trees and `afi plugins` use.
 KIND_HOOKS: dict[str, str] = {
@@ -99,7 +99,9 @@ class PluginRegistry:
                 package = self._package_of.get(id(impl.plugin), impl.plugin_name)
                 for spec in impl.function() or []:
                     if not isinstance(spec, PluginSpec):
-                        raise RegistryError(f"{package}: {hook_name} returned {spec!r}, expected PluginSpec items")
+                        raise RegistryError(
+                            f"{package}: {hook_name} returned {spec!r}, expected PluginSpec items"
+                        )
                     existing = self._plugins[kind].get(spec.name)
                     if existing is not None:
                         raise RegistryError(
@@ -167,7 +169,9 @@ class PluginRegistry:
     def _check_kind(self, kind: str) -> None:
         if kind not in KIND_HOOKS:
             choices = closest_first(kind, KIND_HOOKS)
-            raise ParameterError(f"unknown plugin kind '{kind}'; kinds: {', '.join(choices)}", key=kind, choices=choices)
+            raise ParameterError(
+                f"unknown plugin kind '{kind}'; kinds: {', '.join(choices)}", key=kind, choices=choices
+            )
 
 
 _default: PluginRegistry | None = None

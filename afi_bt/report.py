@@ -39,7 +39,11 @@ def write_report(run_dir: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(7, 3.2))
     ax.plot(steps, cost, color="tab:blue", label="SAF cost at the EEF")
     for e in events:
-        style = {"trap": ("tab:red", "trap"), "stage": ("tab:green", "stage"), "commit": ("tab:purple", "commit")}
+        style = {
+            "trap": ("tab:red", "trap"),
+            "stage": ("tab:green", "stage"),
+            "commit": ("tab:purple", "commit"),
+        }
         if e["kind"] in style:
             color, label = style[e["kind"]]
             ax.axvline(e["step"], color=color, linestyle="--", alpha=0.7, label=label)
@@ -64,11 +68,19 @@ def write_report(run_dir: Path) -> list[Path]:
         i, k = data["waypoint"], data["sample"]
         eef = np.array([t["eef_position_m"] for t in ticks if t["eef_position_m"] is not None])
         fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
-        for ax, (a, b, names) in zip(axes, [(0, 1, ("x (m)", "y (m)")), (0, 2, ("x (m)", "z (m)"))], strict=True):
+        for ax, (a, b, names) in zip(
+            axes, [(0, 1, ("x (m)", "y (m)")), (0, 2, ("x (m)", "z (m)"))], strict=True
+        ):
             for traj in trajectories.reshape(-1, trajectories.shape[-2], 3):
                 ax.plot(traj[:, a], traj[:, b], color="0.7", linewidth=0.7)
             best = trajectories[i, k]
-            ax.plot(best[:, a], best[:, b], color="tab:green", linewidth=2.2, label=f"winner (cost {data['cost']:.2f})")
+            ax.plot(
+                best[:, a],
+                best[:, b],
+                color="tab:green",
+                linewidth=2.2,
+                label=f"winner (cost {data['cost']:.2f})",
+            )
             wp = np.asarray(data["waypoints_m"])
             ax.scatter(wp[:, a], wp[:, b], color="tab:orange", s=18, zorder=3, label="waypoints")
             if len(eef):
@@ -77,7 +89,9 @@ def write_report(run_dir: Path) -> list[Path]:
             ax.set_ylabel(names[1])
             ax.set_aspect("equal", adjustable="datalim")
         axes[0].legend(fontsize=8, loc="best")
-        fig.suptitle(f"Probed candidates at step {e['step']}: {trajectories.shape[0]} waypoints x {trajectories.shape[1]} chunks")
+        fig.suptitle(
+            f"Probed candidates at step {e['step']}: {trajectories.shape[0]} waypoints x {trajectories.shape[1]} chunks"
+        )
         fig.tight_layout()
         path = run_dir / "candidates.png"
         fig.savefig(path, dpi=110)

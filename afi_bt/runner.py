@@ -81,7 +81,9 @@ class TickLog:
 
     def write_json(self, name: str, payload: Any) -> None:
         if self.run_dir is not None:
-            (self.run_dir / name).write_text(json.dumps(payload, indent=2, default=_json_default), encoding="utf-8")
+            (self.run_dir / name).write_text(
+                json.dumps(payload, indent=2, default=_json_default), encoding="utf-8"
+            )
 
     def close(self) -> None:
         if self._file is not None:
@@ -99,7 +101,15 @@ def _json_default(value: Any) -> Any:
 
 def _runner_client() -> py_trees.blackboard.Client:
     client = py_trees.blackboard.Client(name="EpisodeRunner")
-    for key in ("observation", "last_action", "action", "eef_position_m", "saf", "stage_index", "intervention_count"):
+    for key in (
+        "observation",
+        "last_action",
+        "action",
+        "eef_position_m",
+        "saf",
+        "stage_index",
+        "intervention_count",
+    ):
         client.register_key(key=NAMESPACE + key, access=Access.WRITE)
     return client
 
@@ -149,9 +159,14 @@ class EpisodeRun:
         for instance_id, plugin in self.context.plugins.items():
             if self.context.plugin_kinds.get(instance_id) == "vla":
                 plugin.reset()
-        hold = np.append(np.asarray(observation.joint_positions_rad, dtype=float), observation.gripper_opening_m)
+        hold = np.append(
+            np.asarray(observation.joint_positions_rad, dtype=float), observation.gripper_opening_m
+        )
         self.safety = SafetyFilter(
-            self.robot.joint_limits_rad, self.robot.max_joint_step_rad, stop=self.robot.stop, watchdog_s=self.watchdog_s
+            self.robot.joint_limits_rad,
+            self.robot.max_joint_step_rad,
+            stop=self.robot.stop,
+            watchdog_s=self.watchdog_s,
         )
         self.safety.start_from(hold[:6], float(hold[6]))
         self.bb.set(NAMESPACE + "last_action", hold)
@@ -186,7 +201,11 @@ class EpisodeRun:
             self.judged_by = "simulator"
             self.held = self.held + 1 if outcome.success else 0
             self.success = outcome.success
-            self.reason = outcome.reason if self.steps < self.max_steps else f"step limit {self.max_steps}; {outcome.reason}"
+            self.reason = (
+                outcome.reason
+                if self.steps < self.max_steps
+                else f"step limit {self.max_steps}; {outcome.reason}"
+            )
         return record
 
     @property

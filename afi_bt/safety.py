@@ -46,7 +46,9 @@ class SafetyFilter:
     ) -> None:
         self.limits = np.asarray(joint_limits_rad, dtype=float)
         if self.limits.shape != (NUM_ARM_JOINTS, 2) or np.any(self.limits[:, 0] >= self.limits[:, 1]):
-            raise ValueError(f"joint_limits_rad must be (6, 2) with lower < upper, got {self.limits.tolist()}")
+            raise ValueError(
+                f"joint_limits_rad must be (6, 2) with lower < upper, got {self.limits.tolist()}"
+            )
         if max_joint_step_rad <= 0:
             raise ValueError(f"max_joint_step_rad must be positive, got {max_joint_step_rad}")
         self.max_step = float(max_joint_step_rad)
@@ -83,7 +85,9 @@ class SafetyFilter:
         a = None if action is None else np.asarray(action, dtype=float).reshape(-1)
         if a is None or a.shape != (NUM_ARM_JOINTS + 1,) or not np.all(np.isfinite(a)):
             if action is not None:
-                notes.append(f"rejected non-finite or malformed action {np.asarray(action).tolist()!r}: holding")
+                notes.append(
+                    f"rejected non-finite or malformed action {np.asarray(action).tolist()!r}: holding"
+                )
             joints, gripper = self._last.copy(), self._last_gripper
         else:
             joints, gripper = a[:NUM_ARM_JOINTS], float(a[NUM_ARM_JOINTS])

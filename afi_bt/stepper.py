@@ -67,12 +67,17 @@ def step_interactively(
     definition = load_definition(tree, overrides)
     episode = episode_spec(definition, task, condition, seed)
     built = build_tree(definition, rng=np.random.default_rng(episode.seed))
-    robot_id = definition.episode.get("robot") or next(i for i, p in definition.plugins.items() if p.kind == "robot")
+    robot_id = definition.episode.get("robot") or next(
+        i for i, p in definition.plugins.items() if p.kind == "robot"
+    )
     robot = built.context.plugin(robot_id, "robot")
     max_steps = definition.episode.get("max_steps") or DEFAULT_MAX_STEPS
     # No watchdog: a person reading the screen between ticks is not a hung plugin (the arm holds meanwhile).
     run = EpisodeRun(built.root, built.context, robot, episode, max_steps, run_dir=None, watchdog_s=None)
-    print(f"stepping {definition.name} on {episode.task}/{episode.condition} seed {episode.seed}\n{HELP}", file=out)
+    print(
+        f"stepping {definition.name} on {episode.task}/{episode.condition} seed {episode.seed}\n{HELP}",
+        file=out,
+    )
     try:
         run.start()
         while True:
@@ -113,7 +118,9 @@ def step_interactively(
         run.finish(interrupted_by=exc)
         raise
     result = run.finish()
-    print(f"{'SUCCESS' if result.success else 'FAILURE'} after {result.steps} steps: {result.reason}", file=out)
+    print(
+        f"{'SUCCESS' if result.success else 'FAILURE'} after {result.steps} steps: {result.reason}", file=out
+    )
     return 0
 
 
@@ -133,6 +140,6 @@ def replay(run_dir: Path, out: TextIO = sys.stdout, read_line: Callable[[str], s
             print(f"    ** {event['kind']}: {event['message']}", file=out)
         for note in tick["safety"]:
             print(f"    safety: {note}", file=out)
-        if read_line is not None and read_line("") .strip() == "q":
+        if read_line is not None and read_line("").strip() == "q":
             break
     return 0

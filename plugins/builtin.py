@@ -63,3 +63,31 @@ def afi_kinematics_models() -> list[PluginSpec]:
             "on the shipped URDF) and damped-least-squares IK within the joint limits.",
         )
     ]
+
+
+@hookimpl
+def afi_affordance_subfields() -> list[PluginSpec]:
+    from afi_bt.plugins.subfields.avoid_region import AvoidRegion, AvoidRegionConfig
+    from afi_bt.plugins.subfields.obstacle_avoidance import ObstacleAvoidance, ObstacleAvoidanceConfig
+    from afi_bt.plugins.subfields.target_guidance import TargetGuidance, TargetGuidanceConfig
+
+    return [
+        PluginSpec(
+            "target_guidance",
+            TargetGuidance,
+            TargetGuidanceConfig,
+            "V_target: distance from the stage target's centroid, normalised to [0, 1] (higher = farther).",
+        ),
+        PluginSpec(
+            "obstacle_avoidance",
+            ObstacleAvoidance,
+            ObstacleAvoidanceConfig,
+            "V_obst: high on and near scene points, exempt around the EEF and within a buffer of the target.",
+        ),
+        PluginSpec(
+            "avoid_region",
+            AvoidRegion,
+            AvoidRegionConfig,
+            "V_avoid: repels from the objects the instruction says to avoid ('Avoid the black cup.').",
+        ),
+    ]

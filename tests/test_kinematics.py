@@ -120,6 +120,21 @@ def test_urdf_flange_at_zero_joints_is_the_dh_check_value() -> None:
     np.testing.assert_array_equal(np.stack([lower, upper], axis=1), pd.PIPER_JOINT_LIMITS_RAD)
 
 
+def test_mujoco_reads_the_urdf_with_the_same_kinematics() -> None:
+    # A second, independent URDF parser: MuJoCo's own importer must place link6 where the DH chain does.
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(piper_urdf())
+    data = mujoco.MjData(model)
+    flange = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "link6")
+    for q in random_joints(5, seed=7):
+        data.qpos[:6] = q
+        mujoco.mj_kinematics(model, data)
+        expected = pd.dh_flange_pose(q)
+        np.testing.assert_allclose(data.xpos[flange], expected[:3, 3], atol=1e-9)
+        np.testing.assert_allclose(data.xmat[flange].reshape(3, 3), expected[:3, :3], atol=1e-9)
+
+
 def test_tcp_link_is_offset_along_the_flange_axis(torch_kin: PiperKinematics) -> None:
     q = random_joints(5, seed=3)
     flange = np.stack([pd.dh_flange_pose(x) for x in q])

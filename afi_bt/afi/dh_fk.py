@@ -12,14 +12,13 @@ from afi_bt.types import FloatArray
 def _link_constants(links: tuple[ModifiedDHLink, ...]) -> tuple[NDArray[np.float64], ...]:
     alpha = np.array([link.alpha_rad for link in links])
     offset = np.array([link.theta_offset_rad for link in links])
-    # The translation of RotX(alpha) TransX(a) RotZ(theta) TransZ(d) does not depend on theta.
-    translation = np.array(
-        [[link.a_m, -np.sin(link.alpha_rad) * link.d_m, np.cos(link.alpha_rad) * link.d_m] for link in links]
-    )
-    return np.cos(alpha), np.sin(alpha), offset, translation
+    # Exact zeros for the Piper's 0 and +-pi/2 twists, so no round-off term leaks in.
+    cos_alpha = np.where(np.abs(np.cos(alpha)) < 1e-12, 0.0, np.cos(alpha))
+    sin_alpha = np.where(np.abs(np.sin(alpha)) < 1e-12, 0.0, np.sin(alpha))
+    return cos_alpha, sin_alpha, offset
 
 
-_COS_ALPHA, _SIN_ALPHA, _THETA_OFFSET, _TRANSLATION = _link_constants(PIPER_DH)
+_COS_ALPHA, _SIN_ALPHA, _THETA_OFFSET = _link_constants(PIPER_DH)
 
 
 def dh_tcp_positions(joints_rad: FloatArray, flange_to_tcp_m: float = FLANGE_TO_TCP_M) -> NDArray[np.float64]:
@@ -34,34 +33,18 @@ def dh_tcp_positions(joints_rad: FloatArray, flange_to_tcp_m: float = FLANGE_TO_
     lead = q.shape[:-1]
     theta = (q.reshape(-1, 6) + _THETA_OFFSET).T
     ct, st = np.cos(theta), np.sin(theta)
-    m = theta.shape[1]
-    # Rotation columns as (3, M) arrays and the position as (3, M): every operation runs over M at once,
-    # which numpy does far faster than M stacked 3x3 matmuls. The Piper's alphas are 0 and +-pi/2, so terms
-    # with a zero sine or cosine are skipped.
-    col0 = np.zeros((3, m))
-    col1 = np.zeros((3, m))
-    col2 = np.zeros((3, m))
-    col0[0], col1[1], col2[2] = 1.0, 1.0, 1.0
-    position = np.zeros((3, m))
-    for i in range(6):
+    # Carry the TCP point from the flange frame back to the base, link by link: frame i to i-1 is
+    # RotX(alpha) TransX(a) RotZ(theta) TransZ(d) applied to a point, which needs far fewer products than
+    # composing rotation matrices. x, y, z stay (M,) arrays (or plain numbers while still constant).
+    x: NDArray[np.float64] | float = 0.0
+    y: NDArray[np.float64] | float = 0.0
+    z: NDArray[np.float64] | float = flange_to_tcp_m
+    for i in reversed(range(6)):
+        z = z + PIPER_DH[i].d_m
+        x, y = ct[i] * x - st[i] * y, st[i] * x + ct[i] * y
+        x = x + PIPER_DH[i].a_m
         ca, sa = float(_COS_ALPHA[i]), float(_SIN_ALPHA[i])
-        ca = 0.0 if abs(ca) < 1e-12 else ca
-        sa = 0.0 if abs(sa) < 1e-12 else sa
-        for column, value in zip((col0, col1, col2), _TRANSLATION[i], strict=True):
-            if abs(value) > 1e-15:
-                position += column * value
-        # R_link = [[ct, -st, 0], [st ca, ct ca, -sa], [st sa, ct sa, ca]]; R <- R @ R_link.
-        new0 = col0 * ct[i]
-        new1 = col0 * -st[i]
-        new2 = np.zeros((3, m))
-        if ca != 0.0:
-            new0 += col1 * (st[i] * ca)
-            new1 += col1 * (ct[i] * ca)
-            new2 += col2 * ca
-        if sa != 0.0:
-            new0 += col2 * (st[i] * sa)
-            new1 += col2 * (ct[i] * sa)
-            new2 -= col1 * sa
-        col0, col1, col2 = new0, new1, new2
-    tcp = position + flange_to_tcp_m * col2
-    return tcp.T.reshape(*lead, 3)
+        y, z = ca * y - sa * z, sa * y + ca * z
+    out = np.empty((theta.shape[1], 3))
+    out[:, 0], out[:, 1], out[:, 2] = x, y, z
+    return out.reshape(*lead, 3)

@@ -59,7 +59,9 @@ def score_candidates(
     if array.ndim == 3:
         array = array[:, None]
     if array.ndim != 4 or array.shape[-1] != ACTION_DIM:
-        raise ValueError(f"chunks must be (N, K, H, {ACTION_DIM}) or (M, H, {ACTION_DIM}), got {np.shape(chunks)}")
+        raise ValueError(
+            f"chunks must be (N, K, H, {ACTION_DIM}) or (M, H, {ACTION_DIM}), got {np.shape(chunks)}"
+        )
     limits = np.asarray(joint_limits_rad, dtype=np.float64)
     if limits.shape != (NUM_ARM_JOINTS, 2):
         raise ValueError(f"joint_limits_rad must be (6, 2), got {limits.shape}")
@@ -71,7 +73,10 @@ def score_candidates(
         high = joints > limits[:, 1] + LIMIT_TOLERANCE_RAD
     out_of_limits = low | high  # (N, K, H, 6)
     bad = ~finite.all(axis=-1) | out_of_limits.any(axis=(-1, -2))  # (N, K)
-    rejected = {(int(i), int(j)): _reason(array[i, j], finite[i, j], low[i, j], high[i, j], limits) for i, j in np.argwhere(bad)}
+    rejected = {
+        (int(i), int(j)): _reason(array[i, j], finite[i, j], low[i, j], high[i, j], limits)
+        for i, j in np.argwhere(bad)
+    }
     # Rejected chunks still go through the one batched FK call (with their bad values zeroed) to keep it one call.
     safe = np.where(np.isfinite(joints), joints, 0.0)
     positions = np.asarray(forward_positions(safe.reshape(-1, NUM_ARM_JOINTS)), dtype=np.float64)

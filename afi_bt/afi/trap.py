@@ -66,7 +66,9 @@ def detect_memory_trap(
     if len(times) == 0:
         return TrapCheck(False, nan, nan, False, f"no EEF history yet (window {window_s:.2f} s)")
     now = positions[-1]
-    distance = nan if target_centroid_m is None else float(np.linalg.norm(now - np.asarray(target_centroid_m)))
+    distance = (
+        nan if target_centroid_m is None else float(np.linalg.norm(now - np.asarray(target_centroid_m)))
+    )
     covered = float(times[-1] - times[0])
     # The newest sample that is at least window_s older than the last one.
     earlier = int(np.searchsorted(times, times[-1] - window_s, side="right")) - 1
@@ -81,11 +83,21 @@ def detect_memory_trap(
         return TrapCheck(False, displacement, nan, True, f"{moved}; no target centroid, cannot judge a trap")
     far = f"{distance:.3f} m from the target"
     if displacement >= eps_stuck_m:
-        return TrapCheck(False, displacement, distance, True, f"{moved} (>= eps_stuck {eps_stuck_m:.3f} m): moving")
+        return TrapCheck(
+            False, displacement, distance, True, f"{moved} (>= eps_stuck {eps_stuck_m:.3f} m): moving"
+        )
     if distance <= eps_far_m:
         return TrapCheck(
-            False, displacement, distance, True, f"stuck ({moved}) but {far} (<= eps_far {eps_far_m:.3f} m): near the goal"
+            False,
+            displacement,
+            distance,
+            True,
+            f"stuck ({moved}) but {far} (<= eps_far {eps_far_m:.3f} m): near the goal",
         )
     return TrapCheck(
-        True, displacement, distance, True, f"stuck ({moved} < {eps_stuck_m:.3f} m) and {far} (> {eps_far_m:.3f} m): trap"
+        True,
+        displacement,
+        distance,
+        True,
+        f"stuck ({moved} < {eps_stuck_m:.3f} m) and {far} (> {eps_far_m:.3f} m): trap",
     )

@@ -53,7 +53,9 @@ class AFIBehaviour(py_trees.behaviour.Behaviour):
         unknown = set(remap) - set(self.READS) - set(self.WRITES)
         if unknown:
             ports = sorted(set(self.READS) | set(self.WRITES))
-            raise ValueError(f"{type(self).__name__} has no port(s) {sorted(unknown)}; ports: {', '.join(ports)}")
+            raise ValueError(
+                f"{type(self).__name__} has no port(s) {sorted(unknown)}; ports: {', '.join(ports)}"
+            )
         self.bb = self.attach_blackboard_client(name=name)
         for port in self.READS:
             self.bb.register_key(key=port, access=Access.READ, remap_to=self.port_key(port, remap))

@@ -95,9 +95,13 @@ class UpdateSAF(AFIBehaviour):
             self.say("no current stage: field unchanged")
             return Status.SUCCESS
         stage_changed = stage != self._last_stage
-        due = self._last_build_s is None or observation.time_s - self._last_build_s >= 1.0 / self.params.rate_hz - 1e-9
-        if not (due or stage_changed):
-            self.say(f"field for '{stage.target}' is fresh ({observation.time_s - self._last_build_s:.2f} s old)")
+        due = (
+            self._last_build_s is None
+            or observation.time_s - self._last_build_s >= 1.0 / self.params.rate_hz - 1e-9
+        )
+        if not (due or stage_changed) and self._last_build_s is not None:
+            age_s = observation.time_s - self._last_build_s
+            self.say(f"field for '{stage.target}' is fresh ({age_s:.2f} s old)")
             return Status.SUCCESS
         perception = self.context.plugin(self.params.perception, "perception")
         target_mask = perception.segment(frame, stage.target)
@@ -109,7 +113,10 @@ class UpdateSAF(AFIBehaviour):
         K, pose = frame.intrinsics, frame.camera_to_base
         target_points = backproject_depth(depth, K, pose, mask=target_mask)
         scene_points = backproject_depth(depth, K, pose, stride=self.params.depth_stride)
-        avoid = {phrase: backproject_depth(depth, K, pose, mask=perception.segment(frame, phrase)) for phrase in stage.avoid}
+        avoid = {
+            phrase: backproject_depth(depth, K, pose, mask=perception.segment(frame, phrase))
+            for phrase in stage.avoid
+        }
         scene = SceneGeometry(scene_points, target_points, self.read("eef_position_m"), avoid)
         subfields = [(w, self.context.plugin(i, "subfield")) for i, w in self.params.subfields.items()]
         self.bb.saf = build_saf(scene, self.grid, subfields, self.params.smoothing_sigma_vox)
@@ -118,7 +125,9 @@ class UpdateSAF(AFIBehaviour):
         self.bb.target_centroid_m = centroid
         self._last_build_s, self._last_stage = observation.time_s, stage
         if stage_changed:
-            self.context.emit(self.name, "saf", f"field now attracts to '{stage.target}'", target=stage.target)
+            self.context.emit(
+                self.name, "saf", f"field now attracts to '{stage.target}'", target=stage.target
+            )
         c = centroid if centroid is not None else np.full(3, np.nan)
         self.say(
             f"SAF rebuilt for '{stage.target}': {len(target_points)} target points at "

@@ -112,7 +112,9 @@ class Rollback(_Mover):
         if history is None or len(history) == 0 or field is None:
             return
         choice = select_rollback_point(history.positions_m, field)
-        self._target = RollbackTarget(choice.position_m, history.joints_rad[choice.index], choice.cost, choice.index)
+        self._target = RollbackTarget(
+            choice.position_m, history.joints_rad[choice.index], choice.cost, choice.index
+        )
         self.bb.rollback = self._target
         self.bb.rollback_point_m = choice.position_m
 
@@ -125,7 +127,9 @@ class Rollback(_Mover):
         where = f"({t.position_m[0]:.3f}, {t.position_m[1]:.3f}, {t.position_m[2]:.3f}) m, cost {t.cost:.3f}"
         if status == Status.SUCCESS:
             self.say(f"rolled back to {where}")
-            self.context.emit(self.name, "rollback", self.feedback_message, position_m=t.position_m.tolist(), cost=t.cost)
+            self.context.emit(
+                self.name, "rollback", self.feedback_message, position_m=t.position_m.tolist(), cost=t.cost
+            )
         elif status == Status.RUNNING:
             self.say(f"rolling back to {where}")
         else:
@@ -216,7 +220,9 @@ class SampleWaypoints(AFIBehaviour):
             f"{len(keep)} waypoints within {p.radius_m} m, costs {plan.costs.min():.3f}..{plan.costs.max():.3f}"
             + (f" ({unreachable} unreachable dropped)" if unreachable else "")
         )
-        self.context.emit(self.name, "waypoints", self.feedback_message, positions_m=plan.positions_m.tolist())
+        self.context.emit(
+            self.name, "waypoints", self.feedback_message, positions_m=plan.positions_m.tolist()
+        )
         return Status.SUCCESS
 
 
@@ -270,7 +276,11 @@ class ProbeVLA(_Mover):
     """
 
     Params = ProbeVLAParams
-    READS = {"waypoints": "WaypointPlan", "observation": "latest Observation", "last_action": "(7,) last action"}
+    READS = {
+        "waypoints": "WaypointPlan",
+        "observation": "latest Observation",
+        "last_action": "(7,) last action",
+    }
     WRITES = {"candidates": "ProbeSet", "action": "(7,) the action for this tick"}
 
     def initialise(self) -> None:
@@ -303,7 +313,9 @@ class ProbeVLA(_Mover):
         h = min(row.shape[1] for row in self._rows)
         chunks = np.stack([row[:, :h] for row in self._rows])
         sources = [v for v in self.params.vlas for _ in range(self.params.num_samples)]
-        self.bb.candidates = ProbeSet(chunks, plan.joints_rad[self._visited], plan.positions_m[self._visited], sources)
+        self.bb.candidates = ProbeSet(
+            chunks, plan.joints_rad[self._visited], plan.positions_m[self._visited], sources
+        )
         self.say(f"probed {len(self._visited)} waypoints x {chunks.shape[1]} chunks of {h} steps")
         return Status.SUCCESS
 
@@ -361,14 +373,18 @@ class Score(AFIBehaviour):
             self.say("need candidates and a SAF to score")
             return Status.FAILURE
         kinematics = self.context.plugin(self.params.kinematics, "kinematics")
-        result = score_candidates(probe.chunks, kinematics.forward_positions, field, kinematics.joint_limits_rad)
+        result = score_candidates(
+            probe.chunks, kinematics.forward_positions, field, kinematics.joint_limits_rad
+        )
         self.bb.scores = result
         total = int(np.prod(result.costs.shape))
-        if not np.isfinite(result.best_cost):
+        if result.best_index is None:
             self.say(f"all {total} candidates rejected: {next(iter(result.rejected.values()), '?')}")
             return Status.FAILURE
         i, k = result.best_index
-        self.bb.winner = Winner(i, k, float(result.best_cost), probe.chunks[i, k], probe.waypoint_joints_rad[i], probe.sources[k])
+        self.bb.winner = Winner(
+            i, k, float(result.best_cost), probe.chunks[i, k], probe.waypoint_joints_rad[i], probe.sources[k]
+        )
         self.say(
             f"winner: waypoint {i + 1}, sample {k + 1} ({probe.sources[k]}), cost {result.best_cost:.2f} "
             f"of {total - len(result.rejected)} valid ({len(result.rejected)} rejected)"
@@ -431,7 +447,9 @@ class Commit(_Mover):
         if not self._arrived:
             status = self._move(winner.waypoint_joints_rad)
             if status == Status.FAILURE:
-                self.say(f"could not return to waypoint {winner.waypoint_index + 1} within {self.params.timeout_s} s")
+                self.say(
+                    f"could not return to waypoint {winner.waypoint_index + 1} within {self.params.timeout_s} s"
+                )
                 return Status.FAILURE
             if status == Status.RUNNING:
                 self.say(f"returning to waypoint {winner.waypoint_index + 1}")

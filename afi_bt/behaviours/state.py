@@ -135,10 +135,14 @@ class StageTracker(AFIBehaviour):
             self.bb.stage_index = index
             self.bb.stage = stages[index] if index < len(stages) else None
             nxt = stages[index].name if index < len(stages) else "done"
-            self.context.emit(self.name, "stage", f"{stage.name} ended ({event}); now {nxt}", stage_index=index)
+            self.context.emit(
+                self.name, "stage", f"{stage.name} ended ({event}); now {nxt}", stage_index=index
+            )
             self.say(f"stage {stage.name} ended on '{event}'; now {nxt}")
         else:
-            self.say(f"stage {index + 1}/{len(stages)} {stage.name}: target '{stage.target}', ends when {stage.done_when}")
+            self.say(
+                f"stage {index + 1}/{len(stages)} {stage.name}: target '{stage.target}', ends when {stage.done_when}"
+            )
         return Status.SUCCESS
 
     def _gripper_event(self, observation: Observation) -> str | None:
@@ -183,7 +187,11 @@ class EpisodeEnd(AFIBehaviour):
     """
 
     Params = EpisodeEndParams
-    READS = {"stages": "list[Stage]", "stage_index": "index of the current stage", "observation": "latest Observation"}
+    READS = {
+        "stages": "list[Stage]",
+        "stage_index": "index of the current stage",
+        "observation": "latest Observation",
+    }
 
     def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
@@ -204,6 +212,3 @@ class EpisodeEnd(AFIBehaviour):
             return Status.FAILURE
         self.say(f"all {len(stages)} stages done and settled: episode over")
         return Status.SUCCESS
-
-
-

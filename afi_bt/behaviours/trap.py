@@ -59,7 +59,9 @@ class TrapMonitor(AFIBehaviour):
             self.say(f"{count} interventions already (max {self.params.max_interventions}): VLA left alone")
             return Status.FAILURE
         p = self.params
-        check = detect_memory_trap(history.times_s, history.positions_m, target, p.window_s, p.eps_stuck_m, p.eps_far_m)
+        check = detect_memory_trap(
+            history.times_s, history.positions_m, target, p.window_s, p.eps_stuck_m, p.eps_far_m
+        )
         self.bb.trap = check
         if not check.trapped:
             self.say(check.reason)
@@ -70,7 +72,11 @@ class TrapMonitor(AFIBehaviour):
             f"{check.distance_m:.3f} m from the target (> {p.eps_far_m}): trap"
         )
         self.context.emit(
-            self.name, "trap", self.feedback_message, displacement_m=check.displacement_m, distance_m=check.distance_m
+            self.name,
+            "trap",
+            self.feedback_message,
+            displacement_m=check.displacement_m,
+            distance_m=check.distance_m,
         )
         return Status.SUCCESS
 
@@ -104,7 +110,9 @@ class FixedStepTrigger(AFIBehaviour):
         count: int = self.read("intervention_count", 0)
         step = self.context.step
         if count > 0 or step < self.params.at_step:
-            self.say(f"step {step}: fixed trigger at {self.params.at_step} ({'fired' if count else 'waiting'})")
+            self.say(
+                f"step {step}: fixed trigger at {self.params.at_step} ({'fired' if count else 'waiting'})"
+            )
             return Status.FAILURE
         self.bb.intervention_count = count + 1
         self.say(f"step {step} >= {self.params.at_step}: intervene")

@@ -48,7 +48,8 @@ FLANGE_TO_TCP_M = 0.145
 #: Gripper: total opening 0 .. 0.07 m, two mirrored prismatic fingers of 0 .. 0.035 m each.
 GRIPPER_MAX_OPENING_M = 0.07
 
-#: A comfortable "ready" pose (rad): gripper above the table in front of the base, pointing down.
+#: A comfortable "ready" pose (rad): gripper above the table in front of the base, tool tilted about 46 deg
+#: off vertical (straight down is only reachable close to the table, given J5 +-1.22 rad).
 PIPER_HOME_RAD: FloatArray = np.array([0.0, 1.2, -1.2, 0.0, 0.9, 0.0])
 
 

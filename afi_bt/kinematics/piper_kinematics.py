@@ -66,9 +66,10 @@ class PiperKinematics:
     """Forward and inverse kinematics of the Piper's tool-centre point (FLANGE_TO_TCP_M beyond the flange).
 
     Implements `afi_bt.interfaces.KinematicsModel`. Forward kinematics is batched over any leading shape.
-    The "numpy" backend evaluates the modified-DH chain in closed form (about 10x faster than
-    pytorch-kinematics on a CPU for the scorer's 4,000 configurations, see `afi_bt.kinematics.bench`); the
-    "torch" backend runs the same chain through pytorch-kinematics from the shipped URDF. Inverse kinematics
+    The "numpy" backend evaluates the modified-DH chain in closed form (the scorer's 4,000 configurations in
+    about 0.15 ms on the 2-core CPU, against 5-12 ms through pytorch-kinematics: `python -m
+    afi_bt.kinematics.bench`); the "torch" backend runs the same chain through pytorch-kinematics from the
+    shipped URDF, and the tests hold both to the independent DH reference. Inverse kinematics
     is damped least squares (Levenberg-Marquardt) on the analytic Jacobian, projected onto the joint limits at
     every iteration, first from the seed, then from perturbed and random restarts for the targets the seed
     did not reach.
@@ -80,8 +81,8 @@ class PiperKinematics:
         ik_axis_tolerance_rad: when a tool axis is requested, it must also be within this angle.
         ik_axis_weight_m: metres of position error one radian of tool-axis error is worth in the solver.
         ik_max_iterations: Levenberg-Marquardt iterations per start.
-        ik_restarts: extra starts for unreached targets: half near the seed, half the random in-limit
-            configurations (of `_RESTART_POOL`) whose TCP lies nearest the target.
+        ik_restarts: extra starts for unreached targets: half near the seed, half those of 1,024 random
+            in-limit configurations whose TCP lies nearest the target.
         ik_restart_spread_rad: standard deviation of the perturbation of the near-seed restarts.
         seed: seeds the restarts' generator, so that a call is reproducible whatever came before it.
     """

@@ -57,7 +57,9 @@ def backproject_depth(
     k = np.asarray(intrinsics, dtype=np.float64)
     pose = np.asarray(camera_to_base, dtype=np.float64)
     if k.shape != (3, 3) or pose.shape != (4, 4):
-        raise ValueError(f"intrinsics must be (3, 3) and camera_to_base (4, 4), got {k.shape} and {pose.shape}")
+        raise ValueError(
+            f"intrinsics must be (3, 3) and camera_to_base (4, 4), got {k.shape} and {pose.shape}"
+        )
     if mask is not None and np.shape(mask) != depth.shape:
         raise ValueError(f"mask shape {np.shape(mask)} does not match depth shape {depth.shape}")
     height, width = depth.shape
@@ -77,7 +79,9 @@ def backproject_depth(
     ys = ray_y.reshape(-1)[flat] * zs
     points = np.empty((flat.size, 3), dtype=np.float32)
     for row in range(3):
-        points[:, row] = rotation[row, 0] * xs + rotation[row, 1] * ys + rotation[row, 2] * zs + np.float32(pose[row, 3])
+        points[:, row] = (
+            rotation[row, 0] * xs + rotation[row, 1] * ys + rotation[row, 2] * zs + np.float32(pose[row, 3])
+        )
     return points
 
 
@@ -100,11 +104,15 @@ class SceneGeometry:
     def __post_init__(self) -> None:
         self.scene_points_m = _as_points(self.scene_points_m, "scene_points_m")
         self.target_points_m = _as_points(self.target_points_m, "target_points_m")
-        self.avoid_points_m = {k: _as_points(v, f"avoid_points_m[{k!r}]") for k, v in self.avoid_points_m.items()}
+        self.avoid_points_m = {
+            k: _as_points(v, f"avoid_points_m[{k!r}]") for k, v in self.avoid_points_m.items()
+        }
         if self.eef_position_m is not None:
             eef = np.asarray(self.eef_position_m, dtype=np.float64).reshape(-1)
             if eef.shape != (3,):
-                raise ValueError(f"eef_position_m must be 3 numbers, got shape {np.shape(self.eef_position_m)}")
+                raise ValueError(
+                    f"eef_position_m must be 3 numbers, got shape {np.shape(self.eef_position_m)}"
+                )
             self.eef_position_m = eef
 
     @property
@@ -156,7 +164,9 @@ def scene_from_depth(
         min_depth_m, max_depth_m: valid depth range.
     """
     common = {"min_depth_m": min_depth_m, "max_depth_m": max_depth_m}
-    scene = backproject_depth(depth_m, intrinsics, camera_to_base, mask=scene_mask, stride=scene_stride, **common)
+    scene = backproject_depth(
+        depth_m, intrinsics, camera_to_base, mask=scene_mask, stride=scene_stride, **common
+    )
     if target_mask is None:
         target = np.zeros((0, 3), dtype=np.float32)
     else:

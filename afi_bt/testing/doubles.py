@@ -65,7 +65,11 @@ class DoubleRobot:
 
     def get_observation(self) -> Observation:
         return Observation(
-            self._step / self.control_rate_hz, self._joints.copy(), self._gripper, {"front": self._frame}, self._instruction
+            self._step / self.control_rate_hz,
+            self._joints.copy(),
+            self._gripper,
+            {"front": self._frame},
+            self._instruction,
         )
 
     def send_action(self, joint_targets_rad: FloatArray, gripper_opening_m: float) -> None:
@@ -139,7 +143,10 @@ class DoubleDecomposer:
         pass
 
     def decompose(self, instruction: str) -> list[Stage]:
-        return [Stage("pick_object", "pick", "object", (), "grasped"), Stage("place_object", "place", "goal", (), "released")]
+        return [
+            Stage("pick_object", "pick", "object", (), "grasped"),
+            Stage("place_object", "place", "goal", (), "released"),
+        ]
 
 
 class DoubleKinematics:

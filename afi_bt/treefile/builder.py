@@ -77,7 +77,13 @@ def create_plugins(definition: TreeDefinition, registry: Any = None) -> tuple[di
         except (ValueError, OSError) as exc:
             # Bad input (a checkpoint path, a port); other exceptions are bugs and propagate.
             raise TreeFileError(
-                [TreeError.at(plugin.pos, pid, f"could not create {plugin.kind} plugin '{plugin.type}' ({pid}): {exc}")]
+                [
+                    TreeError.at(
+                        plugin.pos,
+                        pid,
+                        f"could not create {plugin.kind} plugin '{plugin.type}' ({pid}): {exc}",
+                    )
+                ]
             ) from exc
         kinds[pid] = plugin.kind
     return plugins, kinds
@@ -130,7 +136,9 @@ class _NodeBuilder:
         if node.kind == "behaviour":
             cls = self.behaviours.get(node.behaviour or "", node.cls)
             if cls is None:
-                raise TreeFileError([TreeError.at(node.pos, "behaviour", f"behaviour class of '{node.name}' unknown")])
+                raise TreeFileError(
+                    [TreeError.at(node.pos, "behaviour", f"behaviour class of '{node.name}' unknown")]
+                )
             behaviour: Behaviour = cls(node.name, node.config, self.context, dict(node.remap))
             return behaviour
         children = [self.build(child) for child in node.children]
@@ -141,7 +149,9 @@ class _NodeBuilder:
         if kind.name == "selector":
             return composites.Selector(node.name, memory=options.memory, children=children)
         if kind.name == "parallel":
-            return composites.Parallel(node.name, policy=_parallel_policy(options, children), children=children)
+            return composites.Parallel(
+                node.name, policy=_parallel_policy(options, children), children=children
+            )
         child = children[0]
         if kind.name in _STATUS_DECORATORS:
             return _STATUS_DECORATORS[kind.name](name=node.name, child=child)

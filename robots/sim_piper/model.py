@@ -308,7 +308,9 @@ def build_scene_xml(
   <option timestep="{timestep_s}" integrator="implicitfast" cone="elliptic" impratio="10"/>
   <visual>
     <global offwidth="{width}" offheight="{height}"/>
-    <quality shadowsize="0"/>
+    <!-- No multisampling: it would blend the segmentation pass's id colours at object edges (and costs time in
+         software rendering); coarse tessellation, since images are small. -->
+    <quality shadowsize="0" offsamples="0" numslices="16" numstacks="8" numquads="1"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.4 0.4 0.4" specular="0 0 0"/>
   </visual>
   <asset>
