@@ -170,8 +170,9 @@ def bench_sampling_scoring(
     """Time waypoint sampling (N lowest-cost, separated) + scoring of N x K chunks of H steps (FK + queries).
 
     Timed per backend: `sample_waypoints` (1024 candidates, r = 0.1 m) then `score_candidates` with one
-    batched FK call for all N*K*H configurations. "median_ms" is the project's own numpy DH FK; the
-    PiperKinematics backends are reported beside it when importable.
+    batched FK call for all N*K*H configurations, for each FK available: this module's numpy DH chain
+    ("dh_numpy") and PiperKinematics' numpy and torch backends. "median_ms" is PiperKinematics' numpy
+    backend (what the trees use) when it imports, else "dh_numpy".
     """
     frame = render_tabletop(seed=seed)
     grid = tabletop_grid(resolution)
@@ -199,9 +200,11 @@ def bench_sampling_scoring(
             "median_ms"
         ]
         out[name] = summary
-    dh = out["dh_numpy"]
-    out.update({"median_ms": dh["median_ms"], "target_ms": SAMPLING_SCORING_TARGET_MS})
-    out["meets_target"] = bool(dh["median_ms"] <= SAMPLING_SCORING_TARGET_MS)
+    # The headline is the FK the trees use (the "piper" kinematics plugin's numpy backend) when it imports.
+    headline = "piper_kinematics_numpy" if isinstance(out.get("piper_kinematics_numpy"), dict) else "dh_numpy"
+    median = out[headline]["median_ms"]
+    out.update({"median_ms": median, "headline_fk": headline, "target_ms": SAMPLING_SCORING_TARGET_MS})
+    out["meets_target"] = bool(median <= SAMPLING_SCORING_TARGET_MS)
     return out
 
 

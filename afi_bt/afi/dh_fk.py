@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -21,6 +23,15 @@ def _link_constants(links: tuple[ModifiedDHLink, ...]) -> tuple[NDArray[np.float
 _COS_ALPHA, _SIN_ALPHA, _THETA_OFFSET = _link_constants(PIPER_DH)
 
 
+def _combine(a: float, u: Any, b: float, v: Any) -> Any:
+    """a u + b v, skipping the terms whose coefficient is 0 (the Piper's twists are 0 and +-pi/2)."""
+    if a == 0.0:
+        return v * b if b != 1.0 else v
+    if b == 0.0:
+        return u * a if a != 1.0 else u
+    return a * u + b * v
+
+
 def dh_tcp_positions(joints_rad: FloatArray, flange_to_tcp_m: float = FLANGE_TO_TCP_M) -> NDArray[np.float64]:
     """Tool-centre points (..., 3) in m, base frame, for joint angles (..., 6) in rad; one batched pass.
 
@@ -36,15 +47,18 @@ def dh_tcp_positions(joints_rad: FloatArray, flange_to_tcp_m: float = FLANGE_TO_
     # Carry the TCP point from the flange frame back to the base, link by link: frame i to i-1 is
     # RotX(alpha) TransX(a) RotZ(theta) TransZ(d) applied to a point, which needs far fewer products than
     # composing rotation matrices. x, y, z stay (M,) arrays (or plain numbers while still constant).
-    x: NDArray[np.float64] | float = 0.0
-    y: NDArray[np.float64] | float = 0.0
-    z: NDArray[np.float64] | float = flange_to_tcp_m
+    x: Any = 0.0
+    y: Any = 0.0
+    z: Any = flange_to_tcp_m
     for i in reversed(range(6)):
         z = z + PIPER_DH[i].d_m
-        x, y = ct[i] * x - st[i] * y, st[i] * x + ct[i] * y
-        x = x + PIPER_DH[i].a_m
+        # While x = y = 0 the point is on the joint axis and the rotation leaves it where it is (joint 6).
+        if not (isinstance(x, float) and isinstance(y, float) and x == 0.0 and y == 0.0):
+            x, y = ct[i] * x - st[i] * y, st[i] * x + ct[i] * y
+        if PIPER_DH[i].a_m != 0.0:
+            x = x + PIPER_DH[i].a_m
         ca, sa = float(_COS_ALPHA[i]), float(_SIN_ALPHA[i])
-        y, z = ca * y - sa * z, sa * y + ca * z
+        y, z = _combine(ca, y, -sa, z), _combine(sa, y, ca, z)
     out = np.empty((theta.shape[1], 3))
     out[:, 0], out[:, 1], out[:, 2] = x, y, z
     return out.reshape(*lead, 3)

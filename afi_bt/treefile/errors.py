@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+from afi_bt.params import closest_first
+
 #: How many valid choices a message lists before it abbreviates with "...".
 MAX_CHOICES_SHOWN = 8
 
@@ -66,6 +68,12 @@ class TreeError:
             more = ", ..." if len(self.choices) > MAX_CHOICES_SHOWN else ""
             text += f"; did you mean: {shown}{more}"
         return text
+
+
+def closest(word: str, choices: Iterable[str]) -> list[str]:
+    """`choices` with the ones most like `word` first; empty when there are none."""
+    choices = list(choices)
+    return closest_first(word, choices) if choices else []
 
 
 class TreeFileError(ValueError):

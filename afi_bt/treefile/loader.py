@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from afi_bt.params import ParameterError, build_params, closest_first
+from afi_bt.params import ParameterError, build_params
 from afi_bt.treefile.definition import (
     NODE_KINDS,
     SUPPORTED_VERSIONS,
@@ -21,7 +21,7 @@ from afi_bt.treefile.definition import (
     PluginDef,
     TreeDefinition,
 )
-from afi_bt.treefile.errors import SourcePos, TreeError, TreeFileError
+from afi_bt.treefile.errors import SourcePos, TreeError, TreeFileError, closest
 from afi_bt.treefile.source import PosDict, PosList, display_path, load_yaml, pos_of
 
 TOP_KEYS = ("afi_tree", "name", "description", "include", "plugins", "episode", "tree")
@@ -66,11 +66,7 @@ def resolve_tree_path(name_or_path: str | Path) -> Path:
         return shipped[name]
     what = "is a directory, not a tree file" if path.is_dir() else "is neither a file nor a shipped tree"
     raise TreeFileError(
-        [
-            TreeError(
-                str(name_or_path), 0, 0, None, f"'{name_or_path}' {what}", tuple(closest_first(name, shipped))
-            )
-        ]
+        [TreeError(str(name_or_path), 0, 0, None, f"'{name_or_path}' {what}", tuple(closest(name, shipped)))]
     )
 
 
@@ -91,7 +87,7 @@ def _resolve_relative(value: str, including: Path) -> Path | None:
 def _reference_choices(value: str, including: Path) -> list[str]:
     """Tree files beside `including` and shipped tree names, closest to `value` first."""
     local = [p.name for p in including.parent.glob("*.yaml") if p.resolve() != including.resolve()]
-    return closest_first(value, local + list(shipped_trees()))
+    return closest(value, local + list(shipped_trees()))
 
 
 # -- helpers ---------------------------------------------------------------------------------------------------
@@ -175,7 +171,7 @@ class _Session:
         for key in data:
             if key not in TOP_KEYS:
                 self.error(
-                    data.pos_of_key(key), key, f"unknown top-level key '{key}'", closest_first(key, TOP_KEYS)
+                    data.pos_of_key(key), key, f"unknown top-level key '{key}'", closest(key, TOP_KEYS)
                 )
         version = self._version(data, top)
         name = self._text(data, "name", path.stem)
@@ -332,7 +328,7 @@ class _Session:
                     spec.pos_of_key(key),
                     key,
                     f"unknown key '{key}' in plugin '{pid}'",
-                    closest_first(key, PLUGIN_KEYS),
+                    closest(key, PLUGIN_KEYS),
                 )
                 ok = False
         for key in ("kind", "type"):
@@ -352,7 +348,7 @@ class _Session:
         kinds = list(self.registry.kinds())
         if kind not in kinds:
             self.error(
-                spec.pos_of_value("kind"), "kind", f"unknown plugin kind '{kind}'", closest_first(kind, kinds)
+                spec.pos_of_value("kind"), "kind", f"unknown plugin kind '{kind}'", closest(kind, kinds)
             )
             return None
         names = list(self.registry.names(kind))
@@ -362,7 +358,7 @@ class _Session:
                 "type",
                 f"unknown {kind} plugin '{type_}'"
                 + ("" if names else " (no plugin of this kind is installed)"),
-                closest_first(type_, names),
+                closest(type_, names),
             )
             return None
         raw = spec.get("params")
@@ -423,7 +419,7 @@ class _Session:
                     raw.pos_of_key(key),
                     key,
                     f"unknown parameter '{key}' for {owner}",
-                    closest_first(key, fields),
+                    closest(key, fields),
                 )
                 ok = False
         for name, f in fields.items():
@@ -501,7 +497,7 @@ class _Session:
                     value.pos_of_key(key),
                     key,
                     f"unknown node type '{key}'",
-                    closest_first(key, NODE_TYPE_WORDS),
+                    closest(key, NODE_TYPE_WORDS),
                 )
             else:
                 self.error(
@@ -533,7 +529,7 @@ class _Session:
                     value.pos_of_key(key),
                     key,
                     f"unknown key '{key}' in a behaviour node",
-                    closest_first(key, BEHAVIOUR_KEYS),
+                    closest(key, BEHAVIOUR_KEYS),
                 )
                 ok = False
         class_name = value["behaviour"]
@@ -550,7 +546,7 @@ class _Session:
                 value.pos_of_value("behaviour"),
                 "behaviour",
                 f"unknown behaviour '{class_name}'",
-                closest_first(class_name, self.behaviours),
+                closest(class_name, self.behaviours),
             )
             return None
         name = self._node_name(value, class_name)
@@ -599,7 +595,7 @@ class _Session:
                     port,
                     f"behaviour '{name}' ({cls.__name__}) has no port '{port}'"
                     + ("" if ports else " (it has no ports)"),
-                    closest_first(port, ports),
+                    closest(port, ports),
                 )
                 ok = False
             elif not isinstance(key, str) or not key.strip("/"):
@@ -638,7 +634,7 @@ class _Session:
                     value.pos_of_key(key),
                     key,
                     f"unknown key '{key}' in a subtree node",
-                    closest_first(key, SUBTREE_KEYS),
+                    closest(key, SUBTREE_KEYS),
                 )
                 return None
         ref = value["subtree"]
@@ -661,8 +657,7 @@ class _Session:
                     ref_pos,
                     "subtree",
                     f"unknown subtree '{ref}': not an alias under include: and no such tree file",
-                    closest_first(ref, aliases)
-                    + [c for c in _reference_choices(ref, path) if c not in aliases],
+                    closest(ref, aliases) + [c for c in _reference_choices(ref, path) if c not in aliases],
                 )
                 return None
             other = self._include(ref, ref_pos, "subtree", path, stack)
@@ -722,7 +717,7 @@ class _Session:
                     body.pos_of_key(key),
                     key,
                     f"unknown key '{key}' in {kind_name}{hint}",
-                    closest_first(key, allowed),
+                    closest(key, allowed),
                 )
         name = self._node_name(body, kind_name.replace("_", " ").title())
         config, _ = self._params(kind.options, raw_options, f"{kind_name} '{name}'", body.pos)
@@ -774,7 +769,7 @@ class _Session:
                     pos,
                     "selected",
                     f"parallel '{name}' has no child named '{wanted}'",
-                    closest_first(wanted, names),
+                    closest(wanted, names),
                 )
             elif count > 1:
                 self.error(
@@ -846,14 +841,14 @@ class _Session:
                     pos,
                     f.name,
                     f"{owner} parameter '{f.name}' names {kind} plugin instance '{ref}'{default}, which is not declared under plugins:{hint}",
-                    closest_first(ref, of_kind),
+                    closest(ref, of_kind),
                 )
             elif plugin.kind != kind:
                 self.error(
                     pos,
                     f.name,
                     f"{owner} parameter '{f.name}' names '{ref}'{default}, a {plugin.kind} plugin; it needs a {kind} plugin",
-                    closest_first(ref, of_kind),
+                    closest(ref, of_kind),
                 )
 
 

@@ -18,9 +18,8 @@ from typing import Any
 
 import yaml
 
-from afi_bt.params import closest_first
 from afi_bt.treefile.definition import NODE_KINDS, NodeDef, PluginDef, TreeDefinition
-from afi_bt.treefile.errors import SourcePos, TreeError, TreeFileError
+from afi_bt.treefile.errors import SourcePos, TreeError, TreeFileError, closest
 from afi_bt.treefile.loader import _option_names, _Session
 from afi_bt.treefile.source import PosDict, pos_of
 
@@ -96,7 +95,7 @@ def apply_overrides(
 def _apply_one(definition: TreeDefinition, path: str, value: Any) -> None:
     section, _, rest = path.partition(".")
     if section not in SECTIONS:
-        raise _OverrideFailed(f"'{section}' is not an override section", closest_first(section, SECTIONS))
+        raise _OverrideFailed(f"'{section}' is not an override section", closest(section, SECTIONS))
     if not rest:
         raise _OverrideFailed(f"say what to set below '{section}', e.g. {_example(section)}")
     if section == "plugins":
@@ -145,7 +144,7 @@ def _set_nested(
         out[first] = value
         return out
     if first not in fields:
-        raise _OverrideFailed(f"no parameter '{first}'", closest_first(first, fields))
+        raise _OverrideFailed(f"no parameter '{first}'", closest(first, fields))
     container = out.get(first, getattr(defaults, first, None))
     container = copy.deepcopy(container)
     target = container
@@ -164,7 +163,7 @@ def _override_plugin(definition: TreeDefinition, rest: str, value: Any) -> None:
     pid, _, what = rest.partition(".")
     plugin = definition.plugins.get(pid)
     if plugin is None:
-        raise _OverrideFailed(f"no plugin instance '{pid}'", closest_first(pid, definition.plugins))
+        raise _OverrideFailed(f"no plugin instance '{pid}'", closest(pid, definition.plugins))
     field_name, _, keys = what.partition(".")
     if (
         field_name not in ("params", "type")
@@ -173,7 +172,7 @@ def _override_plugin(definition: TreeDefinition, rest: str, value: Any) -> None:
     ):
         raise _OverrideFailed(
             f"set plugins.{pid}.params.<parameter> or plugins.{pid}.type",
-            closest_first(field_name, ("params", "type")),
+            closest(field_name, ("params", "type")),
         )
     spec = PosDict(plugin.pos)
     spec.update({"kind": plugin.kind, "type": plugin.type, "params": plugin.params})
@@ -219,7 +218,7 @@ def _find_node(definition: TreeDefinition, rest: str) -> tuple[NodeDef, str]:
     guess = rest.split(".params.")[0].split(".remap.")[0]
     if guess == rest and "." in rest:
         guess = rest.rsplit(".", 1)[0]
-    raise _OverrideFailed(f"no node named '{guess}'", closest_first(guess, names))
+    raise _OverrideFailed(f"no node named '{guess}'", closest(guess, names))
 
 
 def _override_node(definition: TreeDefinition, rest: str, value: Any) -> None:
@@ -249,7 +248,7 @@ def _override_node(definition: TreeDefinition, rest: str, value: Any) -> None:
         else:
             raise _OverrideFailed(
                 f"set tree.{node.name}.params.<parameter> or tree.{node.name}.remap.<port>",
-                closest_first(field_name, ("params", "remap")),
+                closest(field_name, ("params", "remap")),
             )
     else:
         kind = NODE_KINDS[node.kind]
@@ -260,7 +259,7 @@ def _override_node(definition: TreeDefinition, rest: str, value: Any) -> None:
             raise _OverrideFailed(
                 f"{node.kind} '{node.name}' has "
                 + (f"options {', '.join(options)}" if options else "no options"),
-                closest_first(field_name, options),
+                closest(field_name, options),
             )
         params = _copy(node.params, node.pos)
         params[field_name] = value

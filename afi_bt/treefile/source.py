@@ -98,7 +98,11 @@ class _Converter:
         if isinstance(node, SequenceNode):
             if node.tag != _SEQ_TAG:
                 self.errors.append(
-                    TreeError.at(self.pos(node), None, f"tag '{node.tag}' is not allowed here")
+                    TreeError.at(
+                        self.pos(node),
+                        None,
+                        f"YAML tag '{node.tag}' is not allowed: tree files hold plain data",
+                    )
                 )
             out = PosList(self.pos(node))
             for item in node.value:
@@ -116,7 +120,11 @@ class _Converter:
 
     def _mapping(self, node: MappingNode, depth: int) -> PosDict:
         if node.tag != _MAP_TAG:
-            self.errors.append(TreeError.at(self.pos(node), None, f"tag '{node.tag}' is not allowed here"))
+            self.errors.append(
+                TreeError.at(
+                    self.pos(node), None, f"YAML tag '{node.tag}' is not allowed: tree files hold plain data"
+                )
+            )
         explicit = sum(1 for k, _ in node.value if k.tag != "tag:yaml.org,2002:merge")
         try:
             self.loader.flatten_mapping(node)  # resolves YAML merge keys (<<: *anchor), merged pairs first

@@ -55,6 +55,9 @@ PAD_CENTRE_Z_M = FLANGE_TO_TCP_M + 0.01 - PAD_HALF_LENGTH_M
 HOUSING_HALF_SIZE_M = (0.05, 0.03, 0.045)
 HOUSING_CENTRE_Z_M = PAD_CENTRE_Z_M - PAD_HALF_LENGTH_M - HOUSING_HALF_SIZE_M[2] + 0.005
 
+#: The wrist camera's tilt from the approach axis toward the fingers.
+WRIST_CAMERA_TILT_DEG = 30.0
+
 #: Contact bits: the arm's geoms (2) touch the world (1) but not each other, so link-link contacts never arise.
 ARM_CONTYPE, ARM_CONAFFINITY = 2, 1
 WORLD_CONTYPE, WORLD_CONAFFINITY = 1, 3
@@ -209,12 +212,15 @@ def build_arm_mjcf(wrist_fovy_deg: float = 70.0) -> ArmMJCF:
         f'rgba="0.2 0.2 0.22 1" {arm}/>',
         f'{indent}<site name="{TCP_SITE}" pos="0 0 {FLANGE_TO_TCP_M}" size="0.004" rgba="1 0 0 0.5" group="4"/>',
     ]
-    # The wrist camera sits on top of the housing (the -x side, away from the fingers' travel), looking down
-    # the fingers; MuJoCo cameras look along their -z, so the camera's frame is turned half a turn about x and
-    # tilted toward the fingers.
-    cam_rot = rot_y(math.radians(25.0)) @ rot_x(math.pi)
+    # The wrist camera sits on top of the housing (the -x side, away from the fingers' travel), tilted toward
+    # the fingers so that their tips show at the bottom of the image. MuJoCo cameras look along their -z
+    # with y up: columns x = -y_flange, y = -x_flange tilted, z = minus the viewing direction.
+    tilt = math.radians(WRIST_CAMERA_TILT_DEG)
+    view = np.array([math.sin(tilt), 0.0, math.cos(tilt)])
+    up = np.array([-math.cos(tilt), 0.0, math.sin(tilt)])
+    cam_rot = np.column_stack([np.cross(up, -view), up, -view])
     lines.append(
-        f'{indent}<camera name="{WRIST_CAMERA}" pos="{fmt([-hx - 0.015, 0.0, 0.03])}" '
+        f'{indent}<camera name="{WRIST_CAMERA}" pos="{fmt([-hx - 0.025, 0.0, HOUSING_CENTRE_Z_M + hz])}" '
         f'quat="{fmt(quat_from_matrix(cam_rot))}" fovy="{wrist_fovy_deg}"/>'
     )
     pad = f'friction="1.5 0.02 0.0001" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" {arm}'
@@ -273,8 +279,8 @@ class FrontCameraPlacement:
         fovy_deg: vertical field of view.
     """
 
-    eye_m: tuple[float, float, float] = (0.78, 0.0, 0.52)
-    target_m: tuple[float, float, float] = (0.28, 0.0, 0.02)
+    eye_m: tuple[float, float, float] = (0.66, 0.0, 0.40)
+    target_m: tuple[float, float, float] = (0.26, 0.0, 0.0)
     fovy_deg: float = 58.0
 
 
@@ -318,7 +324,7 @@ def build_scene_xml(
   </asset>
   <worldbody>
     <light name="top" directional="true" pos="0.3 0 1.5" dir="0 0 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
-    <geom name="table" type="box" pos="0.35 0 -0.02" size="0.6 0.7 0.02" rgba="{fmt(table_rgba)}"
+    <geom name="table" type="box" pos="0.3 0 -0.02" size="0.8 0.9 0.02" rgba="{fmt(table_rgba)}"
           friction="0.8 0.005 0.0001" {world}/>
     <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.35 0.33 0.3 1" contype="0" conaffinity="0"/>
     <camera name="{FRONT_CAMERA}" pos="{fmt(cam.eye_m)}" xyaxes="{fmt(xyaxes)}" fovy="{cam.fovy_deg}"/>

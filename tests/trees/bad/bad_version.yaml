@@ -1,0 +1,3 @@
+afi_tree: 2
+tree:
+  behaviour: CountTicks

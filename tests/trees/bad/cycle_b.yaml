@@ -1,0 +1,7 @@
+afi_tree: 1
+include:
+  back: cycle_a.yaml
+tree:
+  sequence:
+    children:
+      - subtree: back

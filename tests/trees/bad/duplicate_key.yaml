@@ -1,0 +1,5 @@
+afi_tree: 1
+tree:
+  behaviour: CountTicks
+  params: {status: running}
+  params: {status: failure}

@@ -1,0 +1,3 @@
+afi_tree: 1
+plugins:
+  vla: {kind: vla}

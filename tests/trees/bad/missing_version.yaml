@@ -1,0 +1,3 @@
+name: no version
+tree:
+  behaviour: CountTicks

@@ -1,0 +1,6 @@
+afi_tree: 1
+tree:
+  sequence:
+    children:
+      - behaviour: CountTicks
+     - behaviour: CountTicks

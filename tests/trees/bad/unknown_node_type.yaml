@@ -1,0 +1,5 @@
+afi_tree: 1
+tree:
+  sequnce:
+    children:
+      - behaviour: CountTicks

@@ -1,0 +1,7 @@
+afi_tree: 1
+plugins:
+  vla:
+    kind: vla
+    type: fake_vl
+tree:
+  behaviour: CountTicks

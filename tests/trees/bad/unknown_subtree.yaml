@@ -1,0 +1,5 @@
+afi_tree: 1
+include:
+  intervene: ../good/parts/intervene.yaml
+tree:
+  subtree: intervne
