@@ -20,6 +20,9 @@ def look_at_pose(eye_m: FloatArray, target_m: FloatArray) -> FloatArray:
     forward = np.asarray(target_m, dtype=np.float64) - eye
     forward /= np.linalg.norm(forward)
     right = np.cross(forward, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-6:
+        # Looking straight down (or up): let the image's "up" point along base -x instead of base z.
+        right = np.cross(forward, [-1.0, 0.0, 0.0])
     right /= np.linalg.norm(right)
     down = np.cross(forward, right)
     pose = np.eye(4)

@@ -138,6 +138,8 @@ class _Session:
         self.registry = registry
         self.errors: list[TreeError] = []
         self.cache: dict[Path, _FileResult | None] = {}
+        # Plugin ids whose definition had errors: references to them are not reported again.
+        self.broken_plugins: set[str] = set()
 
     def error(self, pos: SourcePos, key: str | None, message: str, choices: Iterable[str] = ()) -> None:
         self.errors.append(TreeError.at(pos, key, message, choices))
@@ -308,6 +310,8 @@ class _Session:
             plugin = self._plugin(pid, spec, section.pos_of_key(pid), section.pos_of_value(pid))
             if plugin is not None:
                 out[pid] = plugin
+            else:
+                self.broken_plugins.add(pid)
         return out
 
     def _plugin(self, pid: str, spec: Any, key_pos: SourcePos, pos: SourcePos) -> PluginDef | None:
@@ -790,13 +794,13 @@ class _Session:
                         getattr(node.config, f.name),
                         node.params,
                         node.pos,
-                        f"behaviour '{node.name}'",
+                        f"behaviour '{node.name}' parameter",
                     )
         episode = definition.episode
         episode_pos = pos_of(episode, SourcePos(display_path(definition.path)))
         for f in _plugin_ref_fields(EpisodeSettings):
             if episode.get(f.name) is not None:
-                self._check_ref(definition, f, episode[f.name], episode, episode_pos, "episode")
+                self._check_ref(definition, f, episode[f.name], episode, episode_pos, "episode setting")
 
     def _check_ref(
         self,
@@ -830,24 +834,26 @@ class _Session:
                 self.error(
                     pos,
                     f.name,
-                    f"{owner} parameter '{f.name}' must name {kind} plugin instances, got {_type_word(ref)}",
+                    f"{owner} '{f.name}' must name {kind} plugin instances, got {_type_word(ref)}",
                 )
                 continue
             plugin = definition.plugins.get(ref)
+            if plugin is None and ref in self.broken_plugins:
+                continue
             default = "" if f.name in params else " (its default)"
             if plugin is None:
                 hint = "" if of_kind else f"; declare one under plugins: with kind: {kind}"
                 self.error(
                     pos,
                     f.name,
-                    f"{owner} parameter '{f.name}' names {kind} plugin instance '{ref}'{default}, which is not declared under plugins:{hint}",
+                    f"{owner} '{f.name}' names {kind} plugin instance '{ref}'{default}, which is not declared under plugins:{hint}",
                     closest(ref, of_kind),
                 )
             elif plugin.kind != kind:
                 self.error(
                     pos,
                     f.name,
-                    f"{owner} parameter '{f.name}' names '{ref}'{default}, a {plugin.kind} plugin; it needs a {kind} plugin",
+                    f"{owner} '{f.name}' names '{ref}'{default}, a {plugin.kind} plugin; it needs a {kind} plugin",
                     closest(ref, of_kind),
                 )
 

@@ -79,7 +79,8 @@ class DemoRecordingConfig:
         max_attempts_per_task: give up on a task after this many episodes.
         image_size_px: stored image side (square, area-resized).
         camera_names: cameras to store.
-        max_steps: control ticks before an episode is cut off.
+        max_steps: control ticks before an episode is cut off; 0 = the driver's episode length
+            (`Observation.extras["max_ticks"]`, else 200).
         expert_replan_steps: steps of each expert chunk to execute before querying the expert again.
         settle_steps: ticks still recorded after the outcome first reports success (the policy sees the end).
     """
@@ -91,7 +92,7 @@ class DemoRecordingConfig:
     max_attempts_per_task: int = 200
     image_size_px: int = 64
     camera_names: tuple[str, ...] = ("front", "wrist")
-    max_steps: int = 400
+    max_steps: int = 0
     expert_replan_steps: int = 1
     settle_steps: int = 5
 
@@ -104,8 +105,8 @@ class DemoRecordingConfig:
             raise ValueError("max_attempts_per_task must be >= demos_per_task")
         if self.image_size_px < 16:
             raise ValueError(f"image_size_px must be >= 16, got {self.image_size_px}")
-        if self.max_steps < 1 or self.expert_replan_steps < 1 or self.settle_steps < 0:
-            raise ValueError("max_steps and expert_replan_steps must be >= 1 and settle_steps >= 0")
+        if self.max_steps < 0 or self.expert_replan_steps < 1 or self.settle_steps < 0:
+            raise ValueError("max_steps and settle_steps must be >= 0 and expert_replan_steps >= 1")
 
     def key(self) -> dict[str, Any]:
         """What must match for a cached directory to be reused."""
@@ -122,37 +123,39 @@ class DemoRecordingConfig:
 def record_episode(
     driver: Any, expert: Any, spec: EpisodeSpec, config: DemoRecordingConfig, rng: np.random.Generator
 ) -> EpisodeRecord:
-    """Run the expert closed loop for one episode and keep every (observation, commanded action) pair."""
+    """Run the expert closed loop for one episode and keep every (observation, commanded action) pair.
+
+    The episode ends `settle_steps` ticks after the driver first reports success, or after the step budget.
+    """
     obs = driver.reset(spec)
     expert.reset()
+    max_steps = config.max_steps or int(obs.extras.get("max_ticks", 200))
     size = config.image_size_px
     images: dict[str, list[np.ndarray]] = {name: [] for name in config.camera_names}
     states: list[np.ndarray] = []
     actions: list[np.ndarray] = []
     success_step: int | None = None
+    pending: list[np.ndarray] = []
     step = 0
-    outcome = None
-    while step < config.max_steps:
-        chunk = expert.sample_chunks(obs, 1, 1.0, rng)[0]
-        for action in chunk[: config.expert_replan_steps]:
-            for name in config.camera_names:
-                images[name].append(resize_rgb(obs.cameras[name].rgb, size))
-            states.append(observation_state(obs))
-            actions.append(np.asarray(action, dtype=np.float32))
-            driver.send_action(np.asarray(action[:6], dtype=np.float64), float(action[6]))
-            driver.wait_for_next_tick()
-            obs = driver.get_observation()
-            step += 1
-            outcome = driver.outcome()
-            if success_step is None and outcome is not None and outcome.success:
-                success_step = step
-            if success_step is not None and step - success_step >= config.settle_steps:
-                break
-            if step >= config.max_steps:
-                break
+    while step < max_steps:
         if success_step is not None and step - success_step >= config.settle_steps:
             break
-    final = driver.outcome() if outcome is None else outcome
+        if not pending:
+            pending = list(expert.sample_chunks(obs, 1, 1.0, rng)[0][: config.expert_replan_steps])
+        action = np.asarray(pending.pop(0), dtype=np.float32)
+        for name in config.camera_names:
+            images[name].append(resize_rgb(obs.cameras[name].rgb, size))
+        states.append(observation_state(obs))
+        actions.append(action)
+        driver.send_action(action[:6].astype(np.float64), float(action[6]))
+        driver.wait_for_next_tick()
+        obs = driver.get_observation()
+        step += 1
+        if success_step is None:
+            outcome = driver.outcome()
+            if outcome is not None and outcome.success:
+                success_step = step
+    final = driver.outcome()
     return EpisodeRecord(
         task=spec.task,
         condition=spec.condition,
@@ -190,11 +193,12 @@ def record_demonstrations(
     config: DemoRecordingConfig,
     make_driver: Callable[[], Any],
     make_expert: Callable[[], Any],
-    progress: Callable[[str], None] | None = None,
+    progress: Callable[[int, str], None] | None = None,
 ) -> Path:
     """Record successful expert episodes into `directory`, reusing those already there with the same settings.
 
-    Failed expert episodes are run but not kept. Raises RuntimeError when a task cannot reach
+    Failed expert episodes are run but not kept. `progress(kept_in_all, message)` is called after every
+    episode. Raises RuntimeError when a task cannot reach
     `demos_per_task` successes within `max_attempts_per_task` seeds.
     """
     out = Path(directory)

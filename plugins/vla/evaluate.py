@@ -35,12 +35,23 @@ class Rollout:
     target_path_m: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
+def _tcp_position(obs: Any) -> FloatArray:
+    """The tool-centre point: the simulator's own where it reports it, else forward kinematics of the joints."""
+    tcp = obs.extras.get("tcp_position_m")
+    return (
+        np.asarray(tcp, dtype=float).reshape(3)
+        if tcp is not None
+        else dh_tcp_position(obs.joint_positions_rad)
+    )
+
+
 def _target_position(extras: dict[str, Any]) -> FloatArray | None:
-    """The privileged stage-target position a simulator may publish in `Observation.extras`."""
-    for key in ("target_position_m", "stage_target_position_m", "target_object_position_m"):
-        if key in extras and extras[key] is not None:
-            return np.asarray(extras[key], dtype=float).reshape(3)
-    return None
+    """The position of the object to pick, where a simulator publishes its scene and object poses in `extras`."""
+    scene, poses = extras.get("scene"), extras.get("object_poses")
+    roles = getattr(scene, "roles", None)
+    if roles is None or poses is None or roles.get("pick") not in poses:
+        return None
+    return np.asarray(poses[roles["pick"]], dtype=float)[:3]
 
 
 def rollout(
@@ -48,19 +59,21 @@ def rollout(
     policy: Any,
     spec: EpisodeSpec,
     n_action_steps: int,
-    max_steps: int,
+    max_steps: int = 0,
     noise_std: float = 1.0,
     stop_on_success: bool = True,
 ) -> Rollout:
     """Run `policy` on `driver` for one episode: sample one chunk, execute its first `n_action_steps`, repeat.
 
-    The episode ends after `max_steps` ticks, or as soon as the driver's outcome reports success when
-    `stop_on_success`. The sampling noise comes from a generator seeded by the episode seed.
+    The episode ends after `max_steps` ticks (0: the driver's episode length, `extras["max_ticks"]`), or as
+    soon as the driver's outcome reports success when `stop_on_success`. The sampling noise comes from a
+    generator seeded by the episode seed.
     """
     rng = np.random.default_rng([spec.seed, 1])
     obs = driver.reset(spec)
     policy.reset()
-    eef, target = [dh_tcp_position(obs.joint_positions_rad)], []
+    max_steps = max_steps or int(obs.extras.get("max_ticks", 200))
+    eef, target = [_tcp_position(obs)], []
     t0 = _target_position(obs.extras)
     if t0 is not None:
         target.append(t0)
@@ -73,7 +86,7 @@ def rollout(
             driver.wait_for_next_tick()
             obs = driver.get_observation()
             steps += 1
-            eef.append(dh_tcp_position(obs.joint_positions_rad))
+            eef.append(_tcp_position(obs))
             tp = _target_position(obs.extras)
             if tp is not None:
                 target.append(tp)
@@ -124,7 +137,7 @@ def evaluate_policy(
     condition: str,
     seeds: Sequence[int],
     n_action_steps: int,
-    max_steps: int,
+    max_steps: int = 0,
     noise_std: float = 1.0,
 ) -> EvalCell:
     """Closed-loop rollouts of `policy` on `task` x `condition` for every seed; successes judged by the driver."""
@@ -187,17 +200,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     registry = default_registry()
     params = {"checkpoint_path": args.checkpoint} if args.checkpoint else {}
     policy = registry.create("vla", args.vla, params)
-    driver = registry.create("robot", "sim_piper", {})
+    driver = registry.create("robot", "sim_piper", {"front_depth": False, "front_segmentation": False})
     driver.connect()
     n_steps = args.n_action_steps or getattr(policy, "n_action_steps", policy.chunk_length)
-    max_steps = args.max_steps or int(getattr(driver, "max_episode_steps", 300))
     seeds = range(args.first_seed, args.first_seed + args.trials)
     try:
         for task in args.task:
             cells = []
             for condition in args.condition:
                 cell = evaluate_policy(
-                    driver, policy, task, condition, seeds, n_steps, max_steps, args.noise_std
+                    driver, policy, task, condition, seeds, n_steps, args.max_steps, args.noise_std
                 )
                 cells.append(cell)
                 print(json.dumps(cell.as_json()), flush=True)

@@ -211,28 +211,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     registry = default_registry()
     started = time.perf_counter()
     show = not args.no_progress
+    progress = None
     if show:
         from tqdm import tqdm
 
         bar = tqdm(
             total=len(args.tasks) * args.demos_per_task, desc="record demos", unit="ep", file=sys.stderr
         )
-        counted = {"kept": 0}
 
-        def progress(message: str) -> None:
-            kept = int(message.split(":")[1].split("/")[0])
-            task = message.split(":")[0]
-            counted[task] = kept
-            bar.n = sum(v for k, v in counted.items() if k != "kept")
+        def progress(kept: int, message: str) -> None:
+            bar.n = kept
             bar.set_postfix_str(message[-60:])
             bar.refresh()
 
     record_demonstrations(
         demos_dir,
         record_config,
-        lambda: registry.create("robot", "sim_piper", {}),
+        lambda: registry.create("robot", "sim_piper", {"front_depth": False, "front_segmentation": False}),
         lambda: registry.create("vla", "sim_expert", {}),
-        progress=progress if show else None,
+        progress=progress,
     )
     if show:
         bar.close()

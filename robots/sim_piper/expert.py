@@ -1,0 +1,547 @@
+"""The simulator's privileged scripted expert: plans grasps from true object poses, served as a VLA plugin."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from afi_bt.kinematics.piper_description import (
+    FLANGE_TO_TCP_M,
+    GRIPPER_MAX_OPENING_M,
+    PIPER_DH,
+    PIPER_JOINT_LIMITS_RAD,
+    dh_link_transform,
+)
+from afi_bt.robots.sim_piper.model import matrix_from_quat, rot_y, rot_z
+from afi_bt.robots.sim_piper.tasks import SceneSpec
+from afi_bt.types import ACTION_DIM, FloatArray, Observation
+
+# -- kinematics (numpy, from the same DH table as the model) -------------------------------------------------
+
+
+def tcp_frames(q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """TCP pose (4x4), joint origins (6, 3) and joint axes (6, 3) in the base frame at joints `q` (6,)."""
+    pose = np.eye(4)
+    origins = np.empty((6, 3))
+    axes = np.empty((6, 3))
+    for i, (link, qi) in enumerate(zip(PIPER_DH, q, strict=True)):
+        pose = pose @ dh_link_transform(link, float(qi))
+        origins[i] = pose[:3, 3]
+        axes[i] = pose[:3, 2]
+    tcp = pose.copy()
+    tcp[:3, 3] = pose[:3, 3] + FLANGE_TO_TCP_M * pose[:3, 2]
+    return tcp, origins, axes
+
+
+def tcp_pose(q: FloatArray) -> FloatArray:
+    """TCP pose (4x4) in the base frame."""
+    return tcp_frames(q)[0]
+
+
+def _rotation_error(target: FloatArray, current: FloatArray) -> FloatArray:
+    """Axis-angle vector (3,) rotating `current` onto `target` (both 3x3, base frame)."""
+    r = target @ current.T
+    angle = math.acos(max(-1.0, min(1.0, (np.trace(r) - 1.0) / 2.0)))
+    if angle < 1e-9:
+        return np.zeros(3)
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    norm = np.linalg.norm(axis)
+    if norm < 1e-9:
+        # A half turn: the axis is the eigenvector of r with eigenvalue 1.
+        w, v = np.linalg.eigh((r + r.T) / 2.0)
+        return math.pi * v[:, int(np.argmax(w))]
+    return axis / norm * angle
+
+
+def solve_ik(
+    target: FloatArray,
+    seed: FloatArray,
+    iterations: int = 60,
+    tolerance_m: float = 5e-4,
+    tolerance_rad: float = 5e-3,
+    damping: float = 0.02,
+) -> tuple[FloatArray, bool]:
+    """Damped-least-squares IK of the full TCP pose `target` (4x4), within joint limits, from `seed` (6,)."""
+    q = np.clip(np.asarray(seed, float).copy(), PIPER_JOINT_LIMITS_RAD[:, 0], PIPER_JOINT_LIMITS_RAD[:, 1])
+    for _ in range(iterations):
+        pose, origins, axes = tcp_frames(q)
+        dp = target[:3, 3] - pose[:3, 3]
+        dr = _rotation_error(target[:3, :3], pose[:3, :3])
+        if np.linalg.norm(dp) < tolerance_m and np.linalg.norm(dr) < tolerance_rad:
+            return q, True
+        jac = np.vstack([np.cross(axes, pose[:3, 3] - origins).T, axes.T])
+        err = np.concatenate([dp, 0.3 * dr])
+        jw = jac.copy()
+        jw[3:] *= 0.3
+        step = jw.T @ np.linalg.solve(jw @ jw.T + damping**2 * np.eye(6), err)
+        norm = np.linalg.norm(step)
+        if norm > 0.3:
+            step *= 0.3 / norm
+        q = np.clip(q + step, PIPER_JOINT_LIMITS_RAD[:, 0], PIPER_JOINT_LIMITS_RAD[:, 1])
+    pose = tcp_pose(q)
+    ok = np.linalg.norm(target[:3, 3] - pose[:3, 3]) < 3 * tolerance_m and np.linalg.norm(
+        _rotation_error(target[:3, :3], pose[:3, :3])
+    ) < 3 * tolerance_rad
+    return q, bool(ok)
+
+
+def top_down(position_m: FloatArray, yaw_rad: float) -> FloatArray:
+    """TCP pose pointing straight down, with the fingers' closing axis (flange x) at `yaw_rad` in the table plane.
+
+    At yaw = atan2(y, x) + pi (the arm's natural wrist roll), the closing axis points back at the base.
+    """
+    pose = np.eye(4)
+    # z down; x = (cos yaw, sin yaw, 0); y = z cross x.
+    x = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
+    z = np.array([0.0, 0.0, -1.0])
+    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    pose[:3, 3] = position_m
+    return pose
+
+
+def natural_yaw(position_m: FloatArray) -> float:
+    """The closing-axis yaw of a top-down grasp at joint 6 near zero (the closing axis points at the base)."""
+    return math.atan2(position_m[1], position_m[0]) + math.pi
+
+
+def grasp_yaw(position_m: FloatArray, object_axis_yaw_rad: float) -> float:
+    """Closing-axis yaw across an object whose long axis lies at `object_axis_yaw_rad`, nearest the natural one."""
+    base = object_axis_yaw_rad + math.pi / 2
+    natural = natural_yaw(position_m)
+    return base + math.pi * round((natural - base) / math.pi)
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def _slerp_matrix(a: FloatArray, b: FloatArray, s: float) -> FloatArray:
+    """Rotation a fraction `s` of the way from `a` to `b` (about their relative axis)."""
+    rotvec = _rotation_error(b, a) * s
+    angle = np.linalg.norm(rotvec)
+    if angle < 1e-12:
+        return a.copy()
+    k = rotvec / angle
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    r = np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
+    return r @ a
+
+
+# -- plans ---------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """One keyframe of a scripted motion.
+
+    Attributes:
+        pose: target TCP pose (4x4) in the base frame.
+        gripper_m: gripper opening while moving there.
+        linear: move in a straight Cartesian line (IK every tick) rather than interpolate the joints.
+        hold_ticks: ticks to stay at the pose afterwards (for the servos to settle or the gripper to close).
+        speed_m_per_tick: Cartesian speed (a slower descent lands a grasp more precisely).
+        label: what this step is ("descend", "close", ...), for plans a person reads.
+    """
+
+    pose: FloatArray
+    gripper_m: float
+    linear: bool = False
+    hold_ticks: int = 0
+    speed_m_per_tick: float = 0.02
+    label: str = ""
+
+
+@dataclass
+class ExpertConfig:
+    """Parameters of the scripted expert.
+
+    Attributes:
+        chunk_length: H, steps per returned chunk.
+        max_joint_step_rad: largest planned joint motion per tick (below the driver's safety limit).
+        max_rotation_step_rad: largest planned TCP rotation per tick.
+        hover_m: height of the pre-grasp and pre-place poses above their targets.
+        lift_m: height above the table the object is carried at.
+        close_ticks: ticks the gripper is given to close (or open) before the arm moves on.
+        replan_deviation_rad: re-plan from the measured joints when they are this far from the plan (someone
+            else moved the arm).
+    """
+
+    chunk_length: int = 16
+    max_joint_step_rad: float = 0.12
+    max_rotation_step_rad: float = 0.12
+    hover_m: float = 0.08
+    lift_m: float = 0.17
+    close_ticks: int = 6
+    replan_deviation_rad: float = 0.35
+
+    def __post_init__(self) -> None:
+        if self.chunk_length < 1:
+            raise ValueError(f"chunk_length must be >= 1 step, got {self.chunk_length}")
+        if not 0.0 < self.max_joint_step_rad <= 0.5:
+            raise ValueError(f"max_joint_step_rad must be in (0, 0.5] rad, got {self.max_joint_step_rad}")
+        if not 0.0 < self.max_rotation_step_rad <= 0.5:
+            raise ValueError(f"max_rotation_step_rad must be in (0, 0.5] rad, got {self.max_rotation_step_rad}")
+        if self.hover_m <= 0.0 or self.lift_m <= 0.0:
+            raise ValueError("hover_m and lift_m must be positive heights in m")
+        if self.close_ticks < 1:
+            raise ValueError(f"close_ticks must be >= 1, got {self.close_ticks}")
+        if self.replan_deviation_rad <= 0.0:
+            raise ValueError(f"replan_deviation_rad must be positive, got {self.replan_deviation_rad}")
+
+
+def interpolate(
+    q_start: FloatArray, pose_start: FloatArray, waypoints: list[Waypoint], config: ExpertConfig
+) -> tuple[FloatArray, list[tuple[str, int]]]:
+    """Turn waypoints into per-tick actions (T, 7) from joints `q_start`, and (label, end tick) per waypoint."""
+    rows: list[FloatArray] = []
+    marks: list[tuple[str, int]] = []
+    q = np.asarray(q_start, float).copy()
+    pose = pose_start
+    for wp in waypoints:
+        if wp.linear:
+            dist = float(np.linalg.norm(wp.pose[:3, 3] - pose[:3, 3]))
+            angle = float(np.linalg.norm(_rotation_error(wp.pose[:3, :3], pose[:3, :3])))
+            n = max(1, math.ceil(max(dist / wp.speed_m_per_tick, angle / config.max_rotation_step_rad)))
+            q_end, _ = solve_ik(wp.pose, q)
+            n = max(n, math.ceil(float(np.abs(q_end - q).max()) / config.max_joint_step_rad))
+            for k in range(1, n + 1):
+                s = _smooth(k / n)
+                target = np.eye(4)
+                target[:3, :3] = _slerp_matrix(pose[:3, :3], wp.pose[:3, :3], s)
+                target[:3, 3] = pose[:3, 3] + s * (wp.pose[:3, 3] - pose[:3, 3])
+                q, _ = solve_ik(target, q, iterations=20)
+                rows.append(np.append(q, wp.gripper_m))
+        else:
+            q_end, _ = solve_ik(wp.pose, q)
+            # Smoothstep timing doubles the peak speed of a linear ramp: budget for it.
+            n = max(1, math.ceil(1.5 * float(np.abs(q_end - q).max()) / config.max_joint_step_rad))
+            q0 = q
+            for k in range(1, n + 1):
+                rows.append(np.append(q0 + _smooth(k / n) * (q_end - q0), wp.gripper_m))
+            q = q_end
+        for _ in range(wp.hold_ticks):
+            rows.append(np.append(q, wp.gripper_m))
+        pose = wp.pose
+        marks.append((wp.label, len(rows)))
+    return np.array(rows).reshape(-1, ACTION_DIM), marks
+
+
+def _smooth(s: float) -> float:
+    return s * s * (3.0 - 2.0 * s)
+
+
+# -- task scripts --------------------------------------------------------------------------------------------
+
+
+def _yaw_of(pose7: FloatArray) -> float:
+    r = matrix_from_quat(pose7[3:7])
+    return math.atan2(r[1, 0], r[0, 0])
+
+
+def _x_axis_yaw(pose7: FloatArray) -> float:
+    r = matrix_from_quat(pose7[3:7])
+    return math.atan2(r[1, 0], r[0, 0])
+
+
+@dataclass
+class _Grasp:
+    """Where and how the expert grasps: the TCP pose at the grasp and the opening before closing."""
+
+    pose: FloatArray
+    open_m: float
+
+
+def plan_grasp(spec: SceneSpec, poses: dict[str, FloatArray]) -> _Grasp:
+    """The grasp pose for the task's object, from its true pose."""
+    obj = spec.pick
+    p = np.asarray(poses[obj.name])
+    centre = p[:3].copy()
+    if obj.shape == "capsule":
+        axis_yaw = _x_axis_yaw(p)
+        grip = centre.copy()
+        if spec.task == "slot_pen":
+            # Grasp off-centre, toward the end away from the base, so that after the wrist turns the pen
+            # upright its longer part hangs below the fingers (see _slot_pen_place).
+            axis = np.array([math.cos(axis_yaw), math.sin(axis_yaw), 0.0])
+            if axis @ centre[:2] / np.linalg.norm(centre[:2]) < 0:
+                axis = -axis
+            grip[:2] += 0.035 * axis[:2]
+        grip[2] = centre[2] + 0.002
+        width = 2 * obj.dims["radius"]
+        return _Grasp(top_down(grip, grasp_yaw(grip, axis_yaw)), min(GRIPPER_MAX_OPENING_M, width + 0.035))
+    if obj.shape == "lid":
+        # The handle's long side runs along the lid's y axis.
+        handle_yaw = _yaw_of(p) + math.pi / 2
+        grip = centre.copy()
+        grip[2] = centre[2] + obj.dims["thickness"] / 2 + obj.dims["handle_height"] / 2 + 0.006
+        return _Grasp(top_down(grip, grasp_yaw(grip, handle_yaw)), obj.dims["handle_width"] + 0.035)
+    if obj.shape == "tape":
+        # Pinch the roll's wall at its side (tangential to the base direction), one finger in the hole.
+        mid = (obj.dims["outer_radius"] + obj.dims["inner_radius"]) / 2
+        radial = centre[:2] / np.linalg.norm(centre[:2])
+        side = np.array([-radial[1], radial[0]])
+        grip = centre.copy()
+        grip[:2] += mid * side
+        grip[2] = centre[2] + obj.dims["height"] / 2 - 0.009
+        wall = obj.dims["outer_radius"] - obj.dims["inner_radius"]
+        yaw = math.atan2(side[1], side[0])
+        yaw = yaw + math.pi * round((natural_yaw(grip) - yaw) / math.pi)
+        return _Grasp(top_down(grip, yaw), min(GRIPPER_MAX_OPENING_M, wall + 0.03))
+    raise ValueError(f"the expert cannot grasp a '{obj.shape}'")
+
+
+def pick_waypoints(grasp: _Grasp, config: ExpertConfig, lift_z: float) -> list[Waypoint]:
+    above = grasp.pose.copy()
+    above[2, 3] += config.hover_m
+    lifted = grasp.pose.copy()
+    lifted[2, 3] = max(lift_z, grasp.pose[2, 3] + 0.06)
+    return [
+        Waypoint(above, grasp.open_m, hold_ticks=1, label="approach"),
+        Waypoint(grasp.pose, grasp.open_m, linear=True, hold_ticks=2, speed_m_per_tick=0.012, label="descend"),
+        Waypoint(grasp.pose, 0.0, hold_ticks=config.close_ticks, label="close"),
+        Waypoint(lifted, 0.0, linear=True, hold_ticks=1, speed_m_per_tick=0.015, label="lift"),
+    ]
+
+
+def place_waypoints(
+    spec: SceneSpec, poses: dict[str, FloatArray], tcp: FloatArray, config: ExpertConfig
+) -> list[Waypoint]:
+    """Carry, place, release and retreat, from the object's pose in the hand (`poses`, `tcp` measured now)."""
+    obj, goal = spec.pick, spec.goal
+    obj_pose = np.asarray(poses[obj.name])
+    goal_pose = np.asarray(poses[goal.name])
+    in_hand = obj_pose[:3] - tcp[:3, 3]
+    yaw_now = math.atan2(tcp[1, 0], tcp[0, 0])
+    if spec.task == "slot_pen":
+        return _slot_pen_place(spec, obj_pose, goal_pose, tcp, config)
+    if spec.task == "place_carrot":
+        target_xy = goal_pose[:2]
+        release_z = goal_pose[2] + goal.dims["height"] + 0.035
+        yaw = natural_yaw(np.append(target_xy, 0.0))
+        # Carrots lie across the pot whichever way: keep the grasp's yaw relative to the arm.
+        yaw = yaw_now + _wrap(yaw - natural_yaw(tcp[:3, 3]))
+        place = top_down(np.array([target_xy[0], target_xy[1], release_z]), yaw)
+    elif spec.task == "remove_lid":
+        platter_yaw = _yaw_of(goal_pose)
+        off = np.asarray(spec.goal_offset_m)
+        c, s = math.cos(platter_yaw), math.sin(platter_yaw)
+        target_xy = goal_pose[:2] + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+        lid_bottom_above_tcp = in_hand[2] - obj.dims["thickness"] / 2
+        surface = goal_pose[2] + goal.dims["height"]
+        release_z = surface + 0.012 - lid_bottom_above_tcp
+        # Keep the world yaw of the lid: the TCP moves so that the lid's centre lands on the target.
+        place = top_down(np.array([target_xy[0] - in_hand[0], target_xy[1] - in_hand[1], release_z]), yaw_now)
+    elif spec.task == "stack_tape":
+        top_of_grey = goal_pose[2] + goal.dims["height"] / 2
+        release_z = top_of_grey + obj.dims["height"] / 2 + 0.006 - in_hand[2]
+        target = goal_pose[:2] - in_hand[:2]
+        place = top_down(np.array([target[0], target[1], release_z]), yaw_now)
+    else:
+        raise ValueError(f"no placing script for task '{spec.task}'")
+    above = place.copy()
+    above[2, 3] = max(place[2, 3] + 0.05, config.lift_m)
+    retreat = place.copy()
+    retreat[2, 3] = above[2, 3] + 0.03
+    return [
+        Waypoint(above, 0.0, hold_ticks=1, label="carry"),
+        Waypoint(place, 0.0, linear=True, hold_ticks=2, speed_m_per_tick=0.012, label="lower"),
+        Waypoint(place, GRIPPER_MAX_OPENING_M * 0.7, hold_ticks=config.close_ticks, label="release"),
+        Waypoint(retreat, GRIPPER_MAX_OPENING_M * 0.7, linear=True, hold_ticks=3, label="retreat"),
+    ]
+
+
+def _slot_pen_place(
+    spec: SceneSpec, pen_pose: FloatArray, holder_pose: FloatArray, tcp: FloatArray, config: ExpertConfig
+) -> list[Waypoint]:
+    """Turn the pen upright (about the closing axis), hang it over the holder, lower it in, let go."""
+    pen, holder = spec.pick, spec.goal
+    r_pen = matrix_from_quat(pen_pose[3:7])
+    axis = r_pen[:, 0]
+    # Which way is the pen's longer part, seen from the TCP (in the TCP frame: along the flange y axis).
+    centre_in_tcp = tcp[:3, :3].T @ (pen_pose[:3] - tcp[:3, 3])
+    # Rotating the TCP about its closing axis (x) by +-90 deg turns the pen (along TCP y) upright; choose the
+    # sign that puts the longer part down and the approach axis outward (reachable with a small joint 5).
+    upright = None
+    for sign in (1.0, -1.0):
+        rot = tcp[:3, :3] @ _rot_x(sign * math.pi / 2)
+        long_part = rot @ centre_in_tcp
+        if long_part[2] < 0:
+            upright = rot
+    assert upright is not None
+    long_below_m = abs(centre_in_tcp[1]) + pen.dims["half_length"]
+    hx = holder_pose[:2]
+    rim = holder_pose[2] + holder.dims["height"]
+    # In the upright grasp the pen hangs below the TCP; its centre sits at an offset we keep.
+    hang = upright @ centre_in_tcp
+    tip_below_tcp = -hang[2] + pen.dims["half_length"]
+    del axis, long_below_m
+    over = np.eye(4)
+    over[:3, :3] = upright
+    over[:3, 3] = [hx[0] - hang[0], hx[1] - hang[1], rim + tip_below_tcp + 0.03]
+    inserted = over.copy()
+    inserted[2, 3] = rim + tip_below_tcp - min(0.05, holder.dims["height"] - holder.dims["bottom"] - 0.015)
+    turn = tcp.copy()
+    turn[2, 3] = max(tcp[2, 3], config.lift_m + 0.05)
+    turned = turn.copy()
+    turned[:3, :3] = upright
+    retreat = inserted.copy()
+    retreat[:3, 3] -= 0.06 * upright[:, 2]
+    retreat[2, 3] += 0.03
+    return [
+        Waypoint(turn, 0.0, linear=True, label="raise"),
+        Waypoint(turned, 0.0, linear=True, hold_ticks=1, label="turn upright"),
+        Waypoint(over, 0.0, hold_ticks=3, label="over holder"),
+        Waypoint(inserted, 0.0, linear=True, hold_ticks=2, speed_m_per_tick=0.008, label="insert"),
+        Waypoint(inserted, GRIPPER_MAX_OPENING_M * 0.6, hold_ticks=config.close_ticks, label="release"),
+        Waypoint(retreat, GRIPPER_MAX_OPENING_M * 0.6, linear=True, hold_ticks=3, label="retreat"),
+    ]
+
+
+def _rot_x(angle: float) -> FloatArray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+# -- the policy ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Plan:
+    actions: FloatArray
+    start_tick: int
+    marks: list[tuple[str, int]] = field(default_factory=list)
+    phase: str = "pick"
+
+    def end_of(self, label: str) -> int:
+        for name, tick in self.marks:
+            if name == label:
+                return self.start_tick + tick
+        raise KeyError(label)
+
+
+class SimExpert:
+    """Scripted expert for the simulated Piper, with the VLA interface (`sample_chunks` -> (K, H, 7)).
+
+    Privileged: it reads the true object poses and the scene spec from `Observation.extras` (published only by
+    the simulated driver) and plans approach, descend, grasp, lift, carry, place, release, retreat with its own
+    IK on the shared DH table. The plan is indexed by the driver's tick, so a tree that executes only part of a
+    chunk before asking again gets a consistent continuation. After the grasp it re-plans the transport from
+    the object's pose in the hand (or retries the grasp if the object was missed), and it re-plans from the
+    measured joints whenever someone else moved the arm.
+
+    Args:
+        config: the expert's parameters.
+    """
+
+    def __init__(self, config: ExpertConfig | None = None) -> None:
+        self.config = config or ExpertConfig()
+        self.chunk_length = self.config.chunk_length
+        self._plan: _Plan | None = None
+        self._attempts = 0
+
+    def reset(self) -> None:
+        self._plan = None
+        self._attempts = 0
+
+    def sample_chunks(
+        self, observation: Observation, num_samples: int, noise_std: float, rng: np.random.Generator
+    ) -> FloatArray:
+        """K identical chunks of the expert's plan from this observation's tick (it ignores the noise)."""
+        del noise_std, rng
+        extras = observation.extras
+        if "object_poses" not in extras or "scene" not in extras or "tick" not in extras:
+            raise ValueError(
+                "sim_expert needs the simulated Piper's privileged extras (object_poses, scene, tick); it cannot "
+                "drive a real arm or another simulator"
+            )
+        tick = int(extras["tick"])
+        spec: SceneSpec = extras["scene"]
+        poses = {k: np.asarray(v) for k, v in extras["object_poses"].items()}
+        q = np.asarray(observation.joint_positions_rad, float)
+        self._update_plan(spec, poses, q, observation.gripper_opening_m, tick)
+        assert self._plan is not None
+        plan = self._plan
+        idx = np.clip(np.arange(tick, tick + self.chunk_length) - plan.start_tick, 0, len(plan.actions) - 1)
+        chunk = plan.actions[idx]
+        return np.repeat(chunk[None], max(1, int(num_samples)), axis=0)
+
+    @property
+    def phase(self) -> str:
+        return "none" if self._plan is None else self._plan.phase
+
+    def _update_plan(
+        self, spec: SceneSpec, poses: dict[str, FloatArray], q: FloatArray, gripper_m: float, tick: int
+    ) -> None:
+        plan = self._plan
+        if plan is None:
+            self._plan = self._pick_plan(spec, poses, q, tick)
+            return
+        i = min(max(tick - plan.start_tick, 0), len(plan.actions) - 1)
+        deviated = float(np.abs(plan.actions[i, :6] - q).max()) > self.config.replan_deviation_rad
+        if plan.phase == "pick" and tick >= plan.end_of("close"):
+            if self._holding(spec, poses, q, gripper_m):
+                self._plan = self._place_plan(spec, poses, q, tick)
+            elif self._attempts < 3:
+                self._plan = self._pick_plan(spec, poses, q, tick)
+            else:
+                self._plan = _Plan(np.append(q, GRIPPER_MAX_OPENING_M)[None], tick, phase="give up")
+        elif deviated and plan.phase == "pick":
+            self._plan = self._pick_plan(spec, poses, q, tick)
+        elif deviated and plan.phase == "place":
+            if self._holding(spec, poses, q, gripper_m):
+                self._plan = self._place_plan(spec, poses, q, tick)
+            else:
+                self._plan = self._pick_plan(spec, poses, q, tick)
+
+    def _holding(self, spec: SceneSpec, poses: dict[str, FloatArray], q: FloatArray, gripper_m: float) -> bool:
+        tcp = tcp_pose(q)
+        obj = poses[spec.pick.name]
+        near = float(np.linalg.norm(obj[:3] - tcp[:3, 3])) < 0.09
+        return near and gripper_m > 0.002
+
+    def _pick_plan(self, spec: SceneSpec, poses: dict[str, FloatArray], q: FloatArray, tick: int) -> _Plan:
+        self._attempts += 1
+        grasp = plan_grasp(spec, poses)
+        start = tcp_pose(q)
+        waypoints = []
+        if start[2, 3] < grasp.pose[2, 3] + self.config.hover_m - 0.01:
+            # Leave upward first (after a missed grasp the fingers are down among the objects).
+            up = start.copy()
+            up[2, 3] = grasp.pose[2, 3] + self.config.hover_m
+            waypoints.append(Waypoint(up, grasp.open_m, linear=True, label="up"))
+        waypoints += pick_waypoints(grasp, self.config, self.config.lift_m)
+        actions, marks = interpolate(q, start, waypoints, self.config)
+        return _Plan(actions, tick, marks, phase="pick")
+
+    def _place_plan(self, spec: SceneSpec, poses: dict[str, FloatArray], q: FloatArray, tick: int) -> _Plan:
+        plan = self._plan
+        assert plan is not None
+        # Finish the lift that is already under way, then carry: re-planning starts where the lift ends.
+        lift_end = plan.end_of("lift")
+        if tick < lift_end:
+            head = plan.actions[tick - plan.start_tick : lift_end - plan.start_tick]
+            q_from = head[-1, :6]
+        else:
+            head = np.empty((0, ACTION_DIM))
+            q_from = q
+        measured_tcp = tcp_pose(q)
+        planned_tcp = tcp_pose(q_from)
+        # The object moves with the hand: shift its pose by the hand's remaining motion.
+        obj_name = spec.pick.name
+        shifted = dict(poses)
+        moved = poses[obj_name].copy()
+        moved[:3] = poses[obj_name][:3] + (planned_tcp[:3, 3] - measured_tcp[:3, 3])
+        shifted[obj_name] = moved
+        tail, marks = interpolate(q_from, planned_tcp, place_waypoints(spec, shifted, planned_tcp, self.config), self.config)
+        actions = np.vstack([head, tail]) if len(head) else tail
+        marks = [(name, t + len(head)) for name, t in marks]
+        return _Plan(actions, tick, marks, phase="place")
+
+
+def rot_yaw(angle: float) -> FloatArray:
+    return rot_z(angle)
+
+
+__all__ = ["ExpertConfig", "SimExpert", "rot_y", "solve_ik", "tcp_pose", "top_down"]
