@@ -59,7 +59,9 @@ def bench_tick_overhead(ticks: int = 400, tree: str = "afi") -> dict[str, Any]:
     }
 
 
-def bench_episode_throughput(episodes: int = 3, tree: str = "expert", task: str = "place_carrot") -> dict[str, Any]:
+def bench_episode_throughput(
+    episodes: int = 3, tree: str = "expert", task: str = "place_carrot"
+) -> dict[str, Any]:
     """Control steps per second and episodes per minute of `tree` on its own robot (the simulator by default)."""
     from afi_bt.episodes import load_definition, run_tree_episode
     from afi_bt.treefile import build_tree
@@ -96,7 +98,11 @@ def run_benchmarks(only: Sequence[str] | None = None, repeats: int = 30) -> dict
         raise ParameterError(f"unknown bench section(s) {sorted(unknown)}; sections: {', '.join(SECTIONS)}")
     wanted = set(only or SECTIONS)
     results: dict[str, Any] = {
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()}
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+        }
     }
     if "saf" in wanted:
         from afi_bt.bench_numerics import bench_saf

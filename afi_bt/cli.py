@@ -132,7 +132,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     definition = load_definition(args.tree or DEFAULT_TREE, args.overrides)
     episode = episode_spec(definition, args.task, args.condition, args.seed)
-    run_dir = default_run_dir(args.out, definition.name, episode)
+    run_dir = default_run_dir(args.out.resolve(), definition.name, episode)
     live = None if args.quiet else _LiveTicks(sys.stderr if args.json else sys.stdout)
     if live is not None:
         live.header(definition, episode, run_dir)

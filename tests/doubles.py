@@ -16,6 +16,9 @@ from afi_bt.registry import PluginRegistry
 # Tree-file doubles (tests/test_treefile*.py): behaviours, plugins, and the registry that holds them.
 # =====================================================================================================
 
+#: Every fake plugin appends its class name when built (tests check that loading builds none).
+CREATED: list[str] = []
+
 _STATUS = {"success": Status.SUCCESS, "failure": Status.FAILURE, "running": Status.RUNNING}
 
 
@@ -211,6 +214,7 @@ class FakeVLAConfig:
 
 class FakeVLA:
     def __init__(self, config: FakeVLAConfig) -> None:
+        CREATED.append(type(self).__name__)
         self.config = config
         self.chunk_length = config.chunk_length
 
@@ -228,6 +232,7 @@ class FakeSubfieldConfig:
 
 class FakeSubfield:
     def __init__(self, config: FakeSubfieldConfig | None) -> None:
+        CREATED.append(type(self).__name__)
         self.config = config
 
 
@@ -244,11 +249,13 @@ class FakeRobotConfig:
 
 class FakeRobot:
     def __init__(self, config: FakeRobotConfig) -> None:
+        CREATED.append(type(self).__name__)
         self.control_rate_hz = config.control_rate_hz
 
 
 class FakePerception:
     def __init__(self, config: None) -> None:
+        CREATED.append(type(self).__name__)
         self.config = config
 
 

@@ -61,30 +61,56 @@ def solve_ik(
     iterations: int = 60,
     tolerance_m: float = 5e-4,
     tolerance_rad: float = 5e-3,
+    orientation_weight: float = 0.3,
     damping: float = 0.02,
 ) -> tuple[FloatArray, bool]:
-    """Damped-least-squares IK of the full TCP pose `target` (4x4), within joint limits, from `seed` (6,)."""
+    """Damped-least-squares IK of the TCP pose `target` (4x4), within joint limits, from `seed` (6,).
+
+    Where the limits forbid the exact orientation (the Piper cannot point straight down close above its base:
+    joint 5 stops at 1.22 rad), a second solve weights the orientation lightly, so the position is still met
+    and the gripper tilts as little as the limits allow; `ok` then reports whether the position was met.
+    """
+    q, pos_err, rot_err = _dls(target, seed, iterations, tolerance_m, tolerance_rad, orientation_weight, damping)
+    if pos_err < 3 * tolerance_m and rot_err < 3 * tolerance_rad:
+        return q, True
+    q2, pos_err2, rot_err2 = _dls(target, q, iterations, tolerance_m, 10.0, 0.05, damping)
+    return q2, bool(pos_err2 < 3 * tolerance_m and rot_err2 < 0.6)
+
+
+def _dls(
+    target: FloatArray,
+    seed: FloatArray,
+    iterations: int,
+    tolerance_m: float,
+    tolerance_rad: float,
+    orientation_weight: float,
+    damping: float,
+) -> tuple[FloatArray, float, float]:
     q = np.clip(np.asarray(seed, float).copy(), PIPER_JOINT_LIMITS_RAD[:, 0], PIPER_JOINT_LIMITS_RAD[:, 1])
     for _ in range(iterations):
         pose, origins, axes = tcp_frames(q)
         dp = target[:3, 3] - pose[:3, 3]
         dr = _rotation_error(target[:3, :3], pose[:3, :3])
         if np.linalg.norm(dp) < tolerance_m and np.linalg.norm(dr) < tolerance_rad:
-            return q, True
-        jac = np.vstack([np.cross(axes, pose[:3, 3] - origins).T, axes.T])
-        err = np.concatenate([dp, 0.3 * dr])
-        jw = jac.copy()
-        jw[3:] *= 0.3
-        step = jw.T @ np.linalg.solve(jw @ jw.T + damping**2 * np.eye(6), err)
+            break
+        jac = np.vstack([np.cross(axes, pose[:3, 3] - origins).T, orientation_weight * axes.T])
+        err = np.concatenate([dp, orientation_weight * dr])
+        step = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
+        # Joints at a limit that the step pushes further out are taken out of the solve, so the others
+        # make up for them (instead of the clamp silently eating the step).
+        lower, upper = PIPER_JOINT_LIMITS_RAD[:, 0], PIPER_JOINT_LIMITS_RAD[:, 1]
+        blocked = ((q <= lower + 1e-6) & (step < 0)) | ((q >= upper - 1e-6) & (step > 0))
+        if blocked.any():
+            jac = jac * ~blocked
+            step = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
         norm = np.linalg.norm(step)
         if norm > 0.3:
             step *= 0.3 / norm
         q = np.clip(q + step, PIPER_JOINT_LIMITS_RAD[:, 0], PIPER_JOINT_LIMITS_RAD[:, 1])
     pose = tcp_pose(q)
-    ok = np.linalg.norm(target[:3, 3] - pose[:3, 3]) < 3 * tolerance_m and np.linalg.norm(
-        _rotation_error(target[:3, :3], pose[:3, :3])
-    ) < 3 * tolerance_rad
-    return q, bool(ok)
+    pos_err = float(np.linalg.norm(target[:3, 3] - pose[:3, 3]))
+    rot_err = float(np.linalg.norm(_rotation_error(target[:3, :3], pose[:3, :3])))
+    return q, pos_err, rot_err
 
 
 def top_down(position_m: FloatArray, yaw_rad: float) -> FloatArray:
