@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -158,7 +159,7 @@ def _fk_backends() -> dict[str, Callable[[FloatArray], FloatArray] | str]:
         return backends
     for backend in ("numpy", "torch"):
         try:
-            backends[f"piper_kinematics_{backend}"] = PiperKinematics(backend=backend).forward_positions  # type: ignore[arg-type]
+            backends[f"piper_kinematics_{backend}"] = PiperKinematics(backend=backend).forward_positions
         except Exception as exc:
             backends[f"piper_kinematics_{backend}"] = f"unavailable: {exc}"
     return backends
@@ -196,14 +197,20 @@ def bench_sampling_scoring(
             score_candidates(chunks, fk_fn, field, PIPER_JOINT_LIMITS_RAD)
 
         summary = _summary(_times_ms(run, repeats, warmup=3))
-        summary["fk_median_ms"] = _summary(_times_ms(lambda fk_fn=fk_fn: fk_fn(chunks[..., :6]), repeats))[
-            "median_ms"
-        ]
+
+        def fk_only(fk_fn: Callable[[FloatArray], FloatArray] = fk_fn) -> None:
+            fk_fn(chunks[..., :6])
+
+        summary["fk_median_ms"] = _summary(_times_ms(fk_only, repeats))["median_ms"]
         out[name] = summary
     # The headline is the FK the trees use (the "piper" kinematics plugin's numpy backend) when it imports.
     headline = "piper_kinematics_numpy" if isinstance(out.get("piper_kinematics_numpy"), dict) else "dh_numpy"
     median = out[headline]["median_ms"]
     out.update({"median_ms": median, "headline_fk": headline, "target_ms": SAMPLING_SCORING_TARGET_MS})
+    # PiperKinematics takes its float64 cos/sin from torch; with several torch threads on a busy 2-core
+    # machine the interleaved calls were measured 15x slower, so say how many threads this run had.
+    if "torch" in sys.modules:
+        out["torch_num_threads"] = int(sys.modules["torch"].get_num_threads())
     out["meets_target"] = bool(median <= SAMPLING_SCORING_TARGET_MS)
     return out
 

@@ -44,8 +44,9 @@ class ParamInfo:
 def closest_first(word: str, choices: typing.Iterable[str]) -> list[str]:
     """All `choices`, the ones most like `word` first (for "did you mean" lists)."""
     choices = sorted(set(choices))
-    close = difflib.get_close_matches(word, choices, n=len(choices), cutoff=0.0)
-    return close or choices
+    if not choices:
+        return []
+    return difflib.get_close_matches(word, choices, n=len(choices), cutoff=0.0) or choices
 
 
 def _type_name(tp: Any) -> str:

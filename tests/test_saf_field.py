@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from afi_bt.plugins.subfields.obstacle_avoidance import ObstacleAvoidance
+from afi_bt.plugins.subfields.target_guidance import TargetGuidance
 
 from afi_bt.saf.field import AffordanceField, build_saf, fuse_subfields, resample
 from afi_bt.saf.grid import VoxelGrid
 from afi_bt.saf.scene import scene_from_depth
 from afi_bt.saf.synthetic import render_tabletop, tabletop_grid
-from afi_bt.plugins.subfields.obstacle_avoidance import ObstacleAvoidance
-from afi_bt.plugins.subfields.target_guidance import TargetGuidance
 
 
 def unit_grid(n: int = 4) -> VoxelGrid:
@@ -122,11 +122,16 @@ def test_resample_reproduces_linear_fields_and_clamps_at_the_border() -> None:
     np.testing.assert_allclose(up[0, 5, 5], edge_x + 2 * f[0, 5, 5, 1] + 3 * f[0, 5, 5, 2], atol=1e-5)
     assert up[0, 5, 5] == pytest.approx(up[1, 5, 5] - (f[1, 5, 5, 0] - edge_x), abs=1e-5)
 
+
 @pytest.fixture(scope="module")
 def tabletop_scene():  # type: ignore[no-untyped-def]
     frame = render_tabletop(seed=2)
     return frame, scene_from_depth(
-        frame.depth_m, frame.intrinsics, frame.camera_to_base, frame.masks["carrot"], eef_position_m=[0.3, 0.0, 0.25]
+        frame.depth_m,
+        frame.intrinsics,
+        frame.camera_to_base,
+        frame.masks["carrot"],
+        eef_position_m=[0.3, 0.0, 0.25],
     )
 
 

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from afi_bt.plugins import builtin
+from afi_bt.plugins.subfields.avoid_region import AvoidRegion, AvoidRegionConfig
+from afi_bt.plugins.subfields.obstacle_avoidance import ObstacleAvoidance, ObstacleAvoidanceConfig
+from afi_bt.plugins.subfields.target_guidance import TargetGuidance, TargetGuidanceConfig
 
 from afi_bt.params import ParameterError
 from afi_bt.registry import PluginRegistry
@@ -11,10 +15,6 @@ from afi_bt.saf.field import build_saf
 from afi_bt.saf.grid import VoxelGrid
 from afi_bt.saf.scene import SceneGeometry, scene_from_depth
 from afi_bt.saf.synthetic import render_tabletop, tabletop_grid
-from afi_bt.plugins import builtin
-from afi_bt.plugins.subfields.avoid_region import AvoidRegion, AvoidRegionConfig
-from afi_bt.plugins.subfields.obstacle_avoidance import ObstacleAvoidance, ObstacleAvoidanceConfig
-from afi_bt.plugins.subfields.target_guidance import TargetGuidance, TargetGuidanceConfig
 
 NONE = np.zeros((0, 3))
 
@@ -65,7 +65,9 @@ def test_obstacle_cost_is_one_on_the_obstacle_and_ramps_to_zero() -> None:
 
 def test_obstacle_exemptions_near_the_eef_and_the_target() -> None:
     grid = grid_1cm()
-    config = ObstacleAvoidanceConfig(influence_radius_m=0.04, eef_exempt_radius_m=0.02, target_buffer_m=0.02)
+    config = ObstacleAvoidanceConfig(
+        influence_radius_m=0.04, eef_exempt_radius_m=0.015, target_buffer_m=0.015
+    )
     sub = ObstacleAvoidance(config)
     near_eef, near_target, elsewhere = centre(4, 4, 4), centre(15, 15, 4), centre(4, 15, 15)
     scene_points = np.array([near_eef, near_target, elsewhere])
@@ -73,10 +75,10 @@ def test_obstacle_exemptions_near_the_eef_and_the_target() -> None:
     scene = SceneGeometry(scene_points, centre(15, 16, 4)[None, :], eef_position_m=centre(5, 4, 4))
     cost = sub.compute(scene, grid)
     assert cost[4, 15, 15] == 1.0  # an ordinary obstacle
-    assert cost[4, 4, 4] == 0.0 and cost[6, 4, 4] == 0.0  # within 2 cm of the EEF
-    assert cost[3, 4, 4] == pytest.approx(1.0)  # 2 cm + 1 voxel from the EEF: outside the exemption
-    assert cost[15, 15, 4] == 0.0 and cost[15, 14, 4] == 0.0  # within the target buffer
-    assert cost[15, 13, 4] == pytest.approx(0.5, abs=1e-5)  # 3 cm from the target: obstacle ramp again
+    assert cost[4, 4, 4] == 0.0 and cost[6, 4, 4] == 0.0 and cost[5, 5, 4] == 0.0  # within 1.5 cm of the EEF
+    assert cost[3, 4, 4] == pytest.approx(0.75)  # 2 cm from the EEF, 1 cm from the obstacle: not exempt
+    assert cost[15, 15, 4] == 0.0 and cost[16, 16, 4] == 0.0  # within 1.5 cm of the target point
+    assert cost[15, 14, 4] == pytest.approx(0.75)  # 2 cm from the target: the obstacle ramp again
     no_exemptions = ObstacleAvoidance(ObstacleAvoidanceConfig(0.04, 0.0, 0.0)).compute(scene, grid)
     assert no_exemptions[4, 4, 4] == 1.0 and no_exemptions[15, 15, 4] == 1.0
 
@@ -84,10 +86,12 @@ def test_obstacle_exemptions_near_the_eef_and_the_target() -> None:
 def test_min_obstacle_height_ignores_the_table() -> None:
     grid = grid_1cm()
     table = np.array([centre(i, 10, 0) for i in range(20)])
-    keep = ObstacleAvoidance(ObstacleAvoidanceConfig(influence_radius_m=0.03)).compute(SceneGeometry(table, NONE), grid)
-    drop = ObstacleAvoidance(ObstacleAvoidanceConfig(influence_radius_m=0.03, min_obstacle_height_m=0.02)).compute(
+    keep = ObstacleAvoidance(ObstacleAvoidanceConfig(influence_radius_m=0.03)).compute(
         SceneGeometry(table, NONE), grid
     )
+    drop = ObstacleAvoidance(
+        ObstacleAvoidanceConfig(influence_radius_m=0.03, min_obstacle_height_m=0.02)
+    ).compute(SceneGeometry(table, NONE), grid)
     assert keep[3, 10, 0] == 1.0 and keep[3, 10, 1] > 0.6
     assert np.all(drop == 0.0)
 
@@ -95,12 +99,16 @@ def test_min_obstacle_height_ignores_the_table() -> None:
 def test_avoid_region_repels_from_the_named_objects_only() -> None:
     grid = grid_1cm()
     scene = SceneGeometry(
-        NONE, NONE, avoid_points_m={"black cup": centre(5, 5, 5)[None, :], "red cup": centre(15, 15, 15)[None, :]}
+        NONE,
+        NONE,
+        avoid_points_m={"black cup": centre(5, 5, 5)[None, :], "red cup": centre(15, 15, 15)[None, :]},
     )
     both = AvoidRegion(AvoidRegionConfig(influence_radius_m=0.05)).compute(scene, grid)
     assert both[5, 5, 5] == 1.0 and both[15, 15, 15] == 1.0
     assert both[5, 5, 8] == pytest.approx(0.4, abs=1e-5) and both[10, 10, 10] == 0.0
-    black = AvoidRegion(AvoidRegionConfig(influence_radius_m=0.05, phrases=("black cup",))).compute(scene, grid)
+    black = AvoidRegion(AvoidRegionConfig(influence_radius_m=0.05, phrases=("black cup",))).compute(
+        scene, grid
+    )
     assert black[5, 5, 5] == 1.0 and black[15, 15, 15] == 0.0
     assert np.all(AvoidRegion().compute(SceneGeometry(NONE, NONE), grid) == 0.0)
 
@@ -145,7 +153,9 @@ def test_paper_field_on_the_tabletop(tabletop) -> None:  # type: ignore[no-untyp
     # The pot (an obstacle) costs more than free space at the same distance from the carrot.
     pot_rim = np.array([0.38, -0.14, 0.10])
     c = scene.target_centroid_m
-    mirror = np.array([c[0] + np.linalg.norm(pot_rim[:2] - c[:2]), c[1], pot_rim[2]])  # free space, same radius
+    mirror = np.array(
+        [c[0] + np.linalg.norm(pot_rim[:2] - c[:2]), c[1], pot_rim[2]]
+    )  # free space, same radius
     assert field.query(pot_rim) > field.query(mirror) + 0.1
 
 
@@ -159,3 +169,17 @@ def test_avoid_region_raises_the_cost_around_the_black_cup(tabletop) -> None:  #
     above_cup = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.03])
     assert avoiding.query(above_cup) > plain.query(above_cup) + 0.1
     assert np.linalg.norm(avoiding.argmin_position_m() - scene.target_centroid_m) < 0.02
+
+
+@pytest.mark.parametrize("name", ["target_guidance", "obstacle_avoidance", "avoid_region"])
+def test_builtin_subfields_pass_the_contract_kit(name: str) -> None:
+    from afi_bt.testing.contracts import check_subfield
+
+    registry = PluginRegistry(load_entry_points=False, extra_modules=[("afi-bt", builtin)])
+    rng = np.random.default_rng(0)
+    grid = VoxelGrid(np.zeros(3), np.ones(3), 16)
+    full = SceneGeometry(
+        rng.random((100, 3)), 0.4 + 0.1 * rng.random((10, 3)), [0.5, 0.5, 0.8], {"cup": rng.random((5, 3))}
+    )
+    for scene in (full, SceneGeometry(NONE, NONE)):
+        check_subfield(registry.create("subfield", name), scene, grid)

@@ -10,10 +10,7 @@ import pytest
 
 from afi_bt.treefile import TreeError, TreeFileError, load_tree, validate_files, validate_main
 
-try:
-    from tests import doubles
-except ImportError:  # tests/ is not a package: pytest put tests/ itself on sys.path
-    import doubles  # type: ignore[no-redef]
+from tests import doubles
 
 BAD = Path(__file__).parent / "trees" / "bad"
 GOOD = Path(__file__).parent / "trees" / "good"
@@ -193,3 +190,13 @@ def test_validate_main_reports_a_glob_that_matches_nothing(registry):
     )
     assert code == 2
     assert "no file matches" in err.getvalue()
+
+
+def test_a_behaviour_name_used_as_node_type_hints_at_the_behaviour_form(tmp_path, registry):
+    path = tmp_path / "t.yaml"
+    path.write_text("afi_tree: 1\ntree:\n  Checked: {radius_m: 0.1}\n")
+    with pytest.raises(TreeFileError) as info:
+        load_tree(path, doubles.TREEFILE_BEHAVIOURS, registry)
+    (error,) = info.value.errors
+    assert (error.line, error.column, error.key) == (3, 3, "Checked")
+    assert "write `behaviour: Checked`" in error.message

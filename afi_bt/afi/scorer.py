@@ -67,7 +67,7 @@ def score_candidates(
         raise ValueError(f"joint_limits_rad must be (6, 2), got {limits.shape}")
     n, k, h, _ = array.shape
     joints = array[..., :NUM_ARM_JOINTS]
-    finite = np.isfinite(array).all(axis=-1)  # (N, K, H)
+    finite = np.asarray(np.isfinite(array).all(axis=-1), dtype=bool)  # (N, K, H)
     with np.errstate(invalid="ignore"):
         low = joints < limits[:, 0] - LIMIT_TOLERANCE_RAD
         high = joints > limits[:, 1] + LIMIT_TOLERANCE_RAD
@@ -77,7 +77,7 @@ def score_candidates(
         (int(i), int(j)): _reason(array[i, j], finite[i, j], low[i, j], high[i, j], limits)
         for i, j in np.argwhere(bad)
     }
-    # Rejected chunks still go through the one batched FK call (with their bad values zeroed) to keep it one call.
+    # Rejected chunks still go through the one batched FK call (bad values zeroed), so it stays one call.
     safe = np.where(np.isfinite(joints), joints, 0.0)
     positions = np.asarray(forward_positions(safe.reshape(-1, NUM_ARM_JOINTS)), dtype=np.float64)
     if positions.shape != (n * k * h, 3):

@@ -42,16 +42,21 @@ def distance_to_points(
     """
     occupied = grid.occupancy(points_m)
     out = np.full(grid.shape, np.inf, dtype=np.float32)
-    where = np.nonzero(occupied)
-    if where[0].size == 0:
-        return out
+    # The occupied index range per axis from projections: much cheaper than np.nonzero over the volume.
+    spans = []
+    for axis in range(3):
+        others = tuple(a for a in range(3) if a != axis)
+        hit = np.flatnonzero(occupied.any(axis=others))
+        if hit.size == 0:
+            return out
+        spans.append((int(hit[0]), int(hit[-1])))
     if max_distance_m is None:
         crop: tuple[slice, ...] = (slice(None),) * 3
     else:
         pad = np.ceil(max_distance_m / grid.voxel_size_m).astype(int) + 1
         crop = tuple(
-            slice(max(0, int(w.min()) - int(pad[a])), min(grid.resolution, int(w.max()) + int(pad[a]) + 1))
-            for a, w in enumerate(where)
+            slice(max(0, lo - int(pad[a])), min(grid.resolution, hi + int(pad[a]) + 1))
+            for a, (lo, hi) in enumerate(spans)
         )
     sub = occupied[crop]
     out[crop] = ndimage.distance_transform_edt(~sub, sampling=grid.voxel_size_m).astype(np.float32)

@@ -197,7 +197,15 @@ def build_saf(
     """
     factor = auto_coarse_factor(grid, smoothing_sigma_vox) if coarse_factor is None else coarse_factor
     compute_grid = grid.coarsened(factor)
-    weighted = [(float(w), sub.compute(scene, compute_grid)) for w, sub in subfields]
+    weighted = []
+    for weight, sub in subfields:
+        cost = sub.compute(scene, compute_grid)
+        if np.shape(cost) != compute_grid.shape:
+            raise ValueError(
+                f"subfield {type(sub).__name__} returned shape {np.shape(cost)} on a {compute_grid.shape} grid; "
+                "compute() must return one cost per voxel of the grid it is given"
+            )
+        weighted.append((float(weight), cost))
     sigma = smoothing_sigma_vox * compute_grid.resolution / grid.resolution
     total = _fuse_raw(compute_grid, weighted, sigma)
     if compute_grid != grid:

@@ -73,7 +73,9 @@ _PLY_TYPES: dict[str, str] = {
 }
 
 
-def write_ply(path: str | os.PathLike[str], points_m: FloatArray, colors: NDArray[np.uint8] | None = None) -> None:
+def write_ply(
+    path: str | os.PathLike[str], points_m: FloatArray, colors: NDArray[np.uint8] | None = None
+) -> None:
     """Write points (P, 3) (and optional (P, 3) uint8 RGB) as a binary little-endian PLY file."""
     p = np.asarray(points_m, dtype=np.float32).reshape(-1, 3)
     fields: list[tuple[str, str]] = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]

@@ -16,7 +16,7 @@ def _normalise(values: NDArray[np.floating]) -> NDArray[np.float64]:
     lo, hi = float(values.min()), float(values.max())
     if hi - lo <= 1e-12:
         return np.zeros_like(values, dtype=np.float64)
-    return (values - lo) / (hi - lo)
+    return np.asarray((values - lo) / (hi - lo), dtype=np.float64)
 
 
 def build_reference_saf(

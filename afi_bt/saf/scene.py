@@ -167,6 +167,7 @@ def scene_from_depth(
     scene = backproject_depth(
         depth_m, intrinsics, camera_to_base, mask=scene_mask, stride=scene_stride, **common
     )
+    target: NDArray[np.float32]
     if target_mask is None:
         target = np.zeros((0, 3), dtype=np.float32)
     else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,8 +71,8 @@ def tabletop_grid(resolution: int) -> VoxelGrid:
 
 def render_tabletop(
     boxes: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] | None = None,
-    eye_m: FloatArray = (0.95, 0.0, 0.55),
-    look_at_m: FloatArray = (0.35, 0.0, 0.0),
+    eye_m: tuple[float, float, float] = (0.95, 0.0, 0.55),
+    look_at_m: tuple[float, float, float] = (0.35, 0.0, 0.0),
     width: int = 640,
     height: int = 480,
     intrinsics: FloatArray | None = None,
@@ -91,8 +92,8 @@ def render_tabletop(
     # The camera-frame ray has z = 1, so the ray parameter t is the depth along the optical axis.
     rays = rays_cam @ pose[:3, :3].T
     origin = pose[:3, 3]
-    depth = np.full((height, width), np.inf)
-    owner = np.full((height, width), -1, dtype=int)
+    depth: NDArray[Any] = np.full((height, width), np.inf)
+    owner: NDArray[Any] = np.full((height, width), -1, dtype=int)
     with np.errstate(divide="ignore", invalid="ignore"):
         for plane_z, extent in ((0.0, ((-0.2, 1.0), (-0.6, 0.6))), (-0.75, ((-5.0, 5.0), (-5.0, 5.0)))):
             t = (plane_z - origin[2]) / rays[..., 2]

@@ -270,6 +270,22 @@ class NodeDef:
         for child in self.children:
             yield from child.walk()
 
+    def to_data(self) -> dict[str, Any]:
+        """The node as tree-file data (subtrees inlined), e.g. to record the tree a run really used."""
+        if self.kind == "behaviour":
+            out: dict[str, Any] = {"behaviour": self.behaviour, "name": self.name}
+            if self.params:
+                out["params"] = _plain(self.params)
+            if self.remap:
+                out["remap"] = dict(self.remap)
+            return out
+        body: dict[str, Any] = {"name": self.name, **_plain(self.params)}
+        if NODE_KINDS[self.kind].category == "composite":
+            body["children"] = [child.to_data() for child in self.children]
+        else:
+            body["child"] = self.children[0].to_data()
+        return {self.kind: body}
+
 
 @dataclass
 class TreeDefinition:
@@ -311,3 +327,26 @@ class TreeDefinition:
 
     def replace(self, **changes: Any) -> TreeDefinition:
         return dataclasses.replace(self, **changes)
+
+    def to_data(self) -> dict[str, Any]:
+        """A self-contained tree file's data (includes inlined, overrides applied): `yaml.safe_dump` it."""
+        out: dict[str, Any] = {"afi_tree": self.version, "name": self.name}
+        if self.description:
+            out["description"] = self.description
+        out["plugins"] = {
+            pid: {"kind": p.kind, "type": p.type, **({"params": _plain(p.params)} if p.params else {})}
+            for pid, p in self.plugins.items()
+        }
+        if self.episode:
+            out["episode"] = _plain(self.episode)
+        out["tree"] = self.root.to_data()
+        return out
+
+
+def _plain(value: Any) -> Any:
+    """Plain dicts, lists and scalars (no position-carrying subclasses, no tuples) for YAML and JSON."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value

@@ -497,10 +497,11 @@ class _Session:
             unknown = [key for key in value if key not in ("name", "params", "remap")]
             if unknown:
                 key = unknown[0]
+                hint = f"; write `behaviour: {key}`" if key in self.behaviours else ""
                 self.error(
                     value.pos_of_key(key),
                     key,
-                    f"unknown node type '{key}'",
+                    f"unknown node type '{key}'{hint}",
                     closest(key, NODE_TYPE_WORDS),
                 )
             else:

@@ -2,7 +2,7 @@
 
 Paths (values are read as YAML: `1.5`, `true`, `[0.1, 0.2]`, `text`):
     plugins.<instance id>.params.<parameter>[.<key>...]   a plugin parameter (nested keys edit a mapping)
-    plugins.<instance id>.type                            swap the registered plugin (its params re-validated)
+    plugins.<instance id>.type                            swap the registered plugin (its defaults; params reset)
     episode.<setting>                                     an `episode:` setting
     tree.<node name>.params.<parameter>[.<key>...]        a behaviour parameter, the node found by its `name:`
     tree.<node name>.remap.<port>                         rewire a behaviour port
@@ -177,7 +177,10 @@ def _override_plugin(definition: TreeDefinition, rest: str, value: Any) -> None:
     spec = PosDict(plugin.pos)
     spec.update({"kind": plugin.kind, "type": plugin.type, "params": plugin.params})
     if field_name == "type":
+        # The old type's parameters mean nothing to the new one: start from its defaults (later overrides in
+        # the same list can set its parameters).
         spec["type"] = value
+        spec["params"] = PosDict(plugin.pos)
     else:
         registered = definition.registry.get(plugin.kind, plugin.type)
         fields = _fields(registered.spec.config_cls)

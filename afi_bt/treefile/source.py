@@ -70,7 +70,11 @@ def display_path(path: Path) -> str:
     return str(path) if rel.startswith("..") else rel
 
 
-class _Loader(yaml.SafeLoader):
+# libyaml parses about ten times faster than the pure-Python parser and reports the same marks.
+_SafeBase: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _Loader(_SafeBase):
     """The safe loader (no Python object tags); only its scalar resolution and merge keys are used."""
 
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any, TextIO
 
 from afi_bt.treefile.errors import TreeError, TreeFileError
 from afi_bt.treefile.loader import default_behaviours, expand_paths, load_tree, shipped_trees
+from afi_bt.treefile.source import display_path
 
 
 def validate_main(
@@ -42,7 +44,7 @@ def validate_main(
         except TreeFileError as exc:
             errors.extend(exc.errors)
         else:
-            print(f"{target}: ok", file=out)
+            print(f"{display_path(Path(target))}: ok", file=out)
     seen: set[TreeError] = set()
     for error in errors:
         if error not in seen:

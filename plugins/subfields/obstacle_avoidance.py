@@ -40,7 +40,9 @@ class ObstacleAvoidanceConfig:
             if not value >= 0:
                 raise ValueError(f"{name} must be >= 0 m (0 disables the exemption), got {value}")
         if self.min_obstacle_height_m is not None and not np.isfinite(self.min_obstacle_height_m):
-            raise ValueError(f"min_obstacle_height_m must be a finite height in m or null, got {self.min_obstacle_height_m}")
+            raise ValueError(
+                f"min_obstacle_height_m must be a finite height in m or null, got {self.min_obstacle_height_m}"
+            )
 
 
 class ObstacleAvoidance:

@@ -51,7 +51,9 @@ class TargetGuidance:
         centroid = scene.target_centroid_m
         if centroid is None:
             if self.config.when_no_target == "error":
-                raise ValueError("target guidance: no target points in the scene (the target was not segmented)")
+                raise ValueError(
+                    "target guidance: no target points in the scene (the target was not segmented)"
+                )
             return np.ones(grid.shape, dtype=np.float32)
         distance = distance_to_point(grid, centroid)
         scale = self.config.saturation_distance_m or max_distance_to_point(grid, centroid)

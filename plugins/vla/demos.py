@@ -171,7 +171,8 @@ def record_episode(
 
 def save_episode(record: EpisodeRecord, directory: Path) -> Path:
     path = directory / record.file_name
-    np.savez_compressed(path, state=record.state, action=record.action, **record.images)
+    arrays: dict[str, Any] = {"state": record.state, "action": record.action, **record.images}
+    np.savez_compressed(path, **arrays)
     return path
 
 
@@ -257,9 +258,7 @@ def record_demonstrations(
                     index["failed"].append({"task": task, "seed": seed, "reason": record.reason})
                 _write_index(out, index)
                 if progress is not None:
-                    progress(
-                        f"{task}: {len(kept)}/{config.demos_per_task} kept, seed {seed}: {record.reason}"
-                    )
+                    progress(len(index["episodes"]), f"{task} seed {seed}: {record.reason}")
                 seed += 1
     finally:
         driver.disconnect()

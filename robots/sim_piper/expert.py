@@ -21,13 +21,27 @@ from afi_bt.types import ACTION_DIM, FloatArray, Observation
 # -- kinematics (numpy, from the same DH table as the model) -------------------------------------------------
 
 
+def _fixed_link_transforms() -> FloatArray:
+    """(6, 4, 4) constant parts A_i of the DH links, T_i(q) = A_i RotZ(q) (RotZ commutes with TransZ)."""
+    return np.stack([dh_link_transform(link, 0.0) for link in PIPER_DH])
+
+
+_LINKS = _fixed_link_transforms()
+
+
 def tcp_frames(q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """TCP pose (4x4), joint origins (6, 3) and joint axes (6, 3) in the base frame at joints `q` (6,)."""
     pose = np.eye(4)
     origins = np.empty((6, 3))
     axes = np.empty((6, 3))
-    for i, (link, qi) in enumerate(zip(PIPER_DH, q, strict=True)):
-        pose = pose @ dh_link_transform(link, float(qi))
+    cos, sin = np.cos(q), np.sin(q)
+    for i in range(6):
+        m = pose @ _LINKS[i]
+        # Post-multiplying by RotZ(q) mixes only the first two columns.
+        c0 = m[:, 0].copy()
+        m[:, 0] = cos[i] * c0 + sin[i] * m[:, 1]
+        m[:, 1] = -sin[i] * c0 + cos[i] * m[:, 1]
+        pose = m
         origins[i] = pose[:3, 3]
         axes[i] = pose[:3, 2]
     tcp = pose.copy()
@@ -74,7 +88,7 @@ def solve_ik(
     if pos_err < 3 * tolerance_m and rot_err < 3 * tolerance_rad:
         return q, True
     q2, pos_err2, rot_err2 = _dls(target, q, iterations, tolerance_m, 10.0, 0.05, damping)
-    return q2, bool(pos_err2 < 3 * tolerance_m and rot_err2 < 0.6)
+    return q2, bool(pos_err2 < 3 * tolerance_m and rot_err2 < 1.0)
 
 
 def _dls(
@@ -93,7 +107,12 @@ def _dls(
         dr = _rotation_error(target[:3, :3], pose[:3, :3])
         if np.linalg.norm(dp) < tolerance_m and np.linalg.norm(dr) < tolerance_rad:
             break
-        jac = np.vstack([np.cross(axes, pose[:3, 3] - origins).T, orientation_weight * axes.T])
+        r = pose[:3, 3] - origins
+        lin = np.column_stack(
+            [axes[:, 1] * r[:, 2] - axes[:, 2] * r[:, 1], axes[:, 2] * r[:, 0] - axes[:, 0] * r[:, 2],
+             axes[:, 0] * r[:, 1] - axes[:, 1] * r[:, 0]]
+        )
+        jac = np.vstack([lin.T, orientation_weight * axes.T])
         err = np.concatenate([dp, orientation_weight * dr])
         step = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
         # Joints at a limit that the step pushes further out are taken out of the solve, so the others
@@ -237,7 +256,7 @@ def interpolate(
                 target = np.eye(4)
                 target[:3, :3] = _slerp_matrix(pose[:3, :3], wp.pose[:3, :3], s)
                 target[:3, 3] = pose[:3, 3] + s * (wp.pose[:3, 3] - pose[:3, 3])
-                q, _ = solve_ik(target, q, iterations=20)
+                q, _ = solve_ik(target, q, iterations=10)
                 rows.append(np.append(q, wp.gripper_m))
         else:
             q_end, _ = solve_ik(wp.pose, q)
@@ -291,7 +310,7 @@ def plan_grasp(spec: SceneSpec, poses: dict[str, FloatArray]) -> _Grasp:
             # Grasp off-centre, toward the end away from the base, so that after the wrist turns the pen
             # upright its longer part hangs below the fingers (see _slot_pen_place).
             axis = np.array([math.cos(axis_yaw), math.sin(axis_yaw), 0.0])
-            if axis @ centre[:2] / np.linalg.norm(centre[:2]) < 0:
+            if axis[:2] @ centre[:2] < 0:
                 axis = -axis
             grip[:2] += 0.035 * axis[:2]
         grip[2] = centre[2] + 0.002
@@ -505,7 +524,9 @@ class SimExpert:
             self._plan = self._pick_plan(spec, poses, q, tick)
             return
         i = min(max(tick - plan.start_tick, 0), len(plan.actions) - 1)
-        deviated = float(np.abs(plan.actions[i, :6] - q).max()) > self.config.replan_deviation_rad
+        # The servos lag the plan by a tick or two (the wrist's soft gains more): compare with the recent plan.
+        recent = plan.actions[max(0, i - 3) : i + 1, :6]
+        deviated = float(np.abs(recent - q).max(axis=1).min()) > self.config.replan_deviation_rad
         if plan.phase == "pick" and tick >= plan.end_of("close"):
             if self._holding(spec, poses, q, gripper_m):
                 self._plan = self._place_plan(spec, poses, q, tick)
@@ -545,7 +566,7 @@ class SimExpert:
         plan = self._plan
         assert plan is not None
         # Finish the lift that is already under way, then carry: re-planning starts where the lift ends.
-        lift_end = plan.end_of("lift")
+        lift_end = plan.end_of("lift") if plan.phase == "pick" else -1
         if tick < lift_end:
             head = plan.actions[tick - plan.start_tick : lift_end - plan.start_tick]
             q_from = head[-1, :6]

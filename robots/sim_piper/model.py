@@ -324,8 +324,12 @@ def build_scene_xml(
   </asset>
   <worldbody>
     <light name="top" directional="true" pos="0.3 0 1.5" dir="0 0 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
-    <geom name="table" type="box" pos="0.3 0 -0.02" size="0.8 0.9 0.02" rgba="{fmt(table_rgba)}"
+    <!-- The table top is a plane (plane contacts are analytic and cheap; boxes on a box table were most of the
+         physics time); the box below only gives it visible edges. -->
+    <geom name="table" type="plane" pos="0.3 0 0" size="0.8 0.9 0.05" rgba="{fmt(table_rgba)}"
           friction="0.8 0.005 0.0001" {world}/>
+    <geom name="table_body" type="box" pos="0.3 0 -0.021" size="0.8 0.9 0.02" rgba="{fmt(table_rgba)}"
+          contype="0" conaffinity="0"/>
     <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.1" rgba="0.35 0.33 0.3 1" contype="0" conaffinity="0"/>
     <camera name="{FRONT_CAMERA}" pos="{fmt(cam.eye_m)}" xyaxes="{fmt(xyaxes)}" fovy="{cam.fovy_deg}"/>
     {arm.worldbody}

@@ -87,7 +87,8 @@ def compile_scene(spec: SceneSpec, config: SimPiperConfig) -> CompiledScene:
             object_qpos[obj.name] = int(model.jnt_qposadr[j])
             object_dofs[obj.name] = int(model.jnt_dofadr[j])
     geom_object_ids = body_to_object[model.geom_bodyid].astype(np.int32)
-    geom_object_ids[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "table")] = TABLE_ID
+    for name in ("table", "table_body"):
+        geom_object_ids[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)] = TABLE_ID
     geom_object_names = {g: labels[int(i)] for g, i in enumerate(geom_object_ids) if int(i) >= 2}
     return CompiledScene(
         model=model,

@@ -158,8 +158,8 @@ def _place_carrot(condition: str, rng: np.random.Generator, jitter_m: float, yaw
 
 
 def _remove_lid(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float) -> dict:
-    pot_xy = np.array([0.27, -0.12])
-    platter_xy = np.array([0.30, 0.16])
+    pot_xy = np.array([0.27, -0.13])
+    platter_xy = np.array([0.30, 0.17])
     if condition == "position":
         pot_xy = pot_xy + np.array([0.04, -0.03])  # 5 cm
     pot_xy = pot_xy + _jitter(rng, jitter_m)
@@ -326,7 +326,7 @@ def object_mjcf(obj: ObjectSpec) -> str:
         for k, (pos, yaw, size) in enumerate(_ring_boxes(outer, d["inner_radius"], d["height"] / 2, 16, d["height"] / 2)):
             geoms.append(_geom(f"{b}_w{k}", "box", size, pos, yaw, extra=col))
         for k, sign in enumerate((1.0, -1.0)):
-            geoms.append(_geom(f"{b}_h{k}", "box", (0.012, 0.02, 0.005), (0, sign * (outer + 0.012), d["height"] - 0.012),
+            geoms.append(_geom(f"{b}_h{k}", "box", (0.02, 0.012, 0.005), (sign * (outer + 0.012), 0, d["height"] - 0.012),
                                extra=col))
     elif obj.shape == "lid":
         t = d["thickness"] / 2

@@ -112,6 +112,11 @@ class AfiFlowModel(nn.Module):
         config: the architecture (see `AfiFlowConfig`).
     """
 
+    state_mean: Tensor
+    state_std: Tensor
+    action_mean: Tensor
+    action_std: Tensor
+
     def __init__(self, config: AfiFlowConfig) -> None:
         super().__init__()
         self.config = config

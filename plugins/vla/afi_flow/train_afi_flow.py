@@ -75,7 +75,7 @@ class BatchSampler:
         self.config = model_config
         self.batch_size = min(batch_size, len(dataset))
         self.rng = np.random.default_rng(seed)
-        self.order = np.empty(0, dtype=np.int64)
+        self.order: np.ndarray = np.empty(0, dtype=np.int64)
         self.position = 0
         tokens = [
             instruction_token_ids(text, model_config.text_hash_buckets) for text in dataset.instructions
