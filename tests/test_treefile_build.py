@@ -22,7 +22,7 @@ from afi_bt.treefile import (
     validate_files,
 )
 
-from tests import doubles
+import tree_doubles as doubles
 
 GOOD = Path(__file__).parent / "trees" / "good"
 
@@ -305,7 +305,7 @@ tree:
 
 def test_loading_imports_no_torch():
     code = (
-        "import sys; sys.path.insert(0, 'tests'); import doubles\n"
+        "import sys; sys.path.insert(0, 'tests'); import tree_doubles as doubles\n"
         "from afi_bt.treefile import load_tree, validate_files, shipped_trees\n"
         "load_tree('tests/trees/good/include_main.yaml', doubles.TREEFILE_BEHAVIOURS, doubles.treefile_registry())\n"
         "validate_files(list(shipped_trees().values()))  # the real behaviours and installed plugins\n"

@@ -10,7 +10,7 @@ import pytest
 
 from afi_bt.treefile import TreeError, TreeFileError, load_tree, validate_files, validate_main
 
-from tests import doubles
+import tree_doubles as doubles
 
 BAD = Path(__file__).parent / "trees" / "bad"
 GOOD = Path(__file__).parent / "trees" / "good"

@@ -9,7 +9,7 @@ import pytest
 
 from afi_bt.treefile import TreeFileError, apply_overrides, build_tree, load_tree
 
-from tests import doubles
+import tree_doubles as doubles
 
 TREE = Path(__file__).parent / "trees" / "good" / "overrides.yaml"
 
