@@ -38,7 +38,7 @@ class UpdateSAFParams:
     resolution: int = 64
     bounds_min_m: tuple[float, float, float] = (0.0, -0.45, 0.0)
     bounds_max_m: tuple[float, float, float] = (0.7, 0.45, 0.5)
-    smoothing_sigma_vox: float = 1.0
+    smoothing_sigma_vox: float = 2.0
     depth_stride: int = 2
 
     def __post_init__(self) -> None:
