@@ -1,24 +1,16 @@
 afi_tree: 1
 name: afi_no_rollback
 description: "Ablation (paper Table 3): AFI without rollback; waypoints are sampled around where the trap was detected."
+include:
+  sense: ../afi_sense.yaml
 plugins:
-  robot: {kind: robot, type: sim_piper}
   vla: {kind: vla, type: afi_flow}
-  perception: {kind: perception, type: sim_segmentation}
-  decomposer: {kind: decomposer, type: rule_based}
-  kinematics: {kind: kinematics, type: piper}
-  target: {kind: subfield, type: target_guidance}
-  obstacles: {kind: subfield, type: obstacle_avoidance}
-  avoid: {kind: subfield, type: avoid_region}
 episode: {robot: robot, max_steps: 300, task: place_carrot, condition: position}
 tree:
   sequence:
     name: AFI without rollback
     children:
-      - behaviour: ObserveState
-      - behaviour: StageTracker
-      - behaviour: UpdateSAF
-        params: {rate_hz: 2.0, resolution: 64, subfields: {target: 1.0, obstacles: 0.5, avoid: 1.0}}
+      - subtree: sense
       - selector:
           name: Act
           children:
@@ -35,3 +27,4 @@ tree:
                   - behaviour: Commit
                     params: {execute_steps: 16}
             - behaviour: ExecuteVLA
+              params: {vla: vla, n_action_steps: 8}

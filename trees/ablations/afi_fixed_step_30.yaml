@@ -1,0 +1,31 @@
+afi_tree: 1
+name: afi_fixed_step_30
+description: "Ablation (paper Table 3): intervene once at step 30 instead of detecting a memory trap."
+include:
+  sense: ../afi_sense.yaml
+plugins:
+  vla: {kind: vla, type: afi_flow}
+episode: {robot: robot, max_steps: 300, task: place_carrot, condition: position}
+tree:
+  sequence:
+    name: AFI fixed step 30
+    children:
+      - subtree: sense
+      - selector:
+          name: Act
+          children:
+            - behaviour: EpisodeEnd
+            - sequence:
+                name: Intervene
+                memory: true
+                children:
+                  - behaviour: FixedStepTrigger
+                    params: {at_step: 30}
+                  - behaviour: Rollback
+                  - behaviour: SampleWaypoints
+                  - behaviour: ProbeVLA
+                  - behaviour: Score
+                  - behaviour: Commit
+                    params: {execute_steps: 16}
+            - behaviour: ExecuteVLA
+              params: {vla: vla, n_action_steps: 8}
