@@ -12,11 +12,11 @@ from typing import Any
 
 import numpy as np
 
-from afi_bt.afi.dh_fk import dh_tcp_positions
 from afi_bt.afi.rollback import select_rollback_point
 from afi_bt.afi.scorer import score_candidates
 from afi_bt.afi.waypoints import sample_waypoints
 from afi_bt.kinematics.piper_description import PIPER_HOME_RAD, PIPER_JOINT_LIMITS_RAD
+from afi_bt.kinematics.piper_kinematics import PiperKinematics
 from afi_bt.saf.field import AffordanceField, auto_coarse_factor, build_saf
 from afi_bt.saf.reference import build_reference_saf
 from afi_bt.saf.scene import SceneGeometry, scene_from_depth
@@ -150,19 +150,8 @@ def _random_chunks(n: int, k: int, h: int, rng: np.random.Generator) -> FloatArr
     return np.concatenate([joints, gripper], axis=-1)
 
 
-def _fk_backends() -> dict[str, Callable[[FloatArray], FloatArray] | str]:
-    backends: dict[str, Callable[[FloatArray], FloatArray] | str] = {"dh_numpy": dh_tcp_positions}
-    try:
-        from afi_bt.kinematics.piper_kinematics import PiperKinematics
-    except Exception as exc:  # an engineer's module still in progress must not break the benchmark
-        backends["piper_kinematics"] = f"unavailable: {exc}"
-        return backends
-    for backend in ("numpy", "torch"):
-        try:
-            backends[f"piper_kinematics_{backend}"] = PiperKinematics(backend=backend).forward_positions
-        except Exception as exc:
-            backends[f"piper_kinematics_{backend}"] = f"unavailable: {exc}"
-    return backends
+def _fk_backends() -> dict[str, Callable[[FloatArray], FloatArray]]:
+    return {f"piper_kinematics_{b}": PiperKinematics(backend=b).forward_positions for b in ("numpy", "torch")}
 
 
 def bench_sampling_scoring(
@@ -171,22 +160,18 @@ def bench_sampling_scoring(
     """Time waypoint sampling (N lowest-cost, separated) + scoring of N x K chunks of H steps (FK + queries).
 
     Timed per backend: `sample_waypoints` (1024 candidates, r = 0.1 m) then `score_candidates` with one
-    batched FK call for all N*K*H configurations, for each FK available: this module's numpy DH chain
-    ("dh_numpy") and PiperKinematics' numpy and torch backends. "median_ms" is PiperKinematics' numpy
-    backend (what the trees use) when it imports, else "dh_numpy".
+    batched FK call for all N*K*H configurations, with PiperKinematics' numpy and torch backends.
+    "median_ms" is the numpy backend's (what the trees use).
     """
     frame = render_tabletop(seed=seed)
     grid = tabletop_grid(resolution)
     field = build_saf(_scene(frame), grid, _default_subfields(), 2.0)
     rng = np.random.default_rng(seed)
     chunks = _random_chunks(n, k, h, rng)
-    history = dh_tcp_positions(chunks[0, 0, :, :6])
+    history = PiperKinematics().forward_positions(chunks[0, 0, :, :6])
     centre = select_rollback_point(history, field).position_m
     out: dict[str, Any] = {"n": n, "k": k, "h": h, "repeats": repeats, "configurations": n * k * h}
     for name, fk in _fk_backends().items():
-        if isinstance(fk, str):
-            out[name] = fk
-            continue
         fk_fn = fk
 
         def run(fk_fn: Callable[[FloatArray], FloatArray] = fk_fn) -> None:
@@ -203,8 +188,7 @@ def bench_sampling_scoring(
 
         summary["fk_median_ms"] = _summary(_times_ms(fk_only, repeats))["median_ms"]
         out[name] = summary
-    # The headline is the FK the trees use (the "piper" kinematics plugin's numpy backend) when it imports.
-    headline = "piper_kinematics_numpy" if isinstance(out.get("piper_kinematics_numpy"), dict) else "dh_numpy"
+    headline = "piper_kinematics_numpy"
     median = out[headline]["median_ms"]
     out.update({"median_ms": median, "headline_fk": headline, "target_ms": SAMPLING_SCORING_TARGET_MS})
     # PiperKinematics takes its float64 cos/sin from torch; with several torch threads on a busy 2-core

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from afi_bt.afi.dh_fk import dh_tcp_positions
 from afi_bt.afi.rollback import select_rollback_point
 from afi_bt.afi.scorer import score_candidates
 from afi_bt.afi.trap import detect_memory_trap
@@ -13,9 +12,9 @@ from afi_bt.afi.waypoints import sample_waypoints
 from afi_bt.kinematics.piper_description import (
     PIPER_HOME_RAD,
     PIPER_JOINT_LIMITS_RAD,
-    dh_flange_pose,
     dh_tcp_position,
 )
+from afi_bt.kinematics.piper_kinematics import PiperKinematics
 from afi_bt.saf.field import AffordanceField
 from afi_bt.saf.grid import VoxelGrid
 
@@ -221,26 +220,12 @@ def test_scorer_with_the_real_arm_prefers_reaching_towards_the_target() -> None:
     away = PIPER_HOME_RAD + steps * [0.8, 0.0, 0.0, 0.0, 0.0, 0.0]
     grip = np.full((10, 1), 0.05)
     chunks = np.stack([np.hstack([away, grip]), np.hstack([towards, grip])])[None]
-    result = score_candidates(chunks, dh_tcp_positions, field, PIPER_JOINT_LIMITS_RAD)
+    result = score_candidates(chunks, PiperKinematics().forward_positions, field, PIPER_JOINT_LIMITS_RAD)
     assert result.best_index == (0, 1)
     beyond = chunks.copy()
     beyond[0, 1, 5, 4] = 1.5  # J5 past +1.22
-    rejected = score_candidates(beyond, dh_tcp_positions, field, PIPER_JOINT_LIMITS_RAD)
+    rejected = score_candidates(beyond, PiperKinematics().forward_positions, field, PIPER_JOINT_LIMITS_RAD)
     assert rejected.best_index == (0, 0) and "J5 at step 5" in rejected.rejected[(0, 1)]
-
-
-def test_batched_dh_fk_matches_the_reference_chain() -> None:
-    rng = np.random.default_rng(0)
-    q = rng.uniform(PIPER_JOINT_LIMITS_RAD[:, 0], PIPER_JOINT_LIMITS_RAD[:, 1], size=(4, 5, 6))
-    batched = dh_tcp_positions(q)
-    assert batched.shape == (4, 5, 3)
-    for index in np.ndindex(4, 5):
-        np.testing.assert_allclose(batched[index], dh_tcp_position(q[index]), atol=1e-12)
-    # The documented check value: the flange at (56.128, 0, 213.266) mm at zero joints.
-    np.testing.assert_allclose(
-        dh_tcp_positions(np.zeros(6), flange_to_tcp_m=0.0), [0.056128, 0.0, 0.213266], atol=1e-6
-    )
-    np.testing.assert_allclose(dh_flange_pose(np.zeros(6))[:3, 3], [0.056128, 0.0, 0.213266], atol=1e-6)
 
 
 def test_numerics_import_neither_py_trees_nor_pluggy_nor_plugins() -> None:

@@ -312,7 +312,7 @@ def plan_grasp(spec: SceneSpec, poses: dict[str, FloatArray]) -> _Grasp:
             axis = np.array([math.cos(axis_yaw), math.sin(axis_yaw), 0.0])
             if axis[:2] @ centre[:2] < 0:
                 axis = -axis
-            grip[:2] += 0.035 * axis[:2]
+            grip[:2] += 0.045 * axis[:2]
         grip[2] = centre[2] + 0.002
         width = 2 * obj.dims["radius"]
         return _Grasp(top_down(grip, grasp_yaw(grip, axis_yaw)), min(GRIPPER_MAX_OPENING_M, width + 0.035))
@@ -400,44 +400,44 @@ def place_waypoints(
 def _slot_pen_place(
     spec: SceneSpec, pen_pose: FloatArray, holder_pose: FloatArray, tcp: FloatArray, config: ExpertConfig
 ) -> list[Waypoint]:
-    """Turn the pen upright (about the closing axis), hang it over the holder, lower it in, let go."""
+    """Turn the pen upright, carry it over the holder, lower it in, let go.
+
+    The pen lies pointing away from the base, pinched across (closing axis tangential) off-centre toward its
+    outer end. Pitching the gripper about its closing axis until it points horizontally outward stands the
+    pen up with its longer part below the fingers; the same posture, turned about the vertical, reaches the
+    holder.
+    """
     pen, holder = spec.pick, spec.goal
-    r_pen = matrix_from_quat(pen_pose[3:7])
-    axis = r_pen[:, 0]
-    # Which way is the pen's longer part, seen from the TCP (in the TCP frame: along the flange y axis).
     centre_in_tcp = tcp[:3, :3].T @ (pen_pose[:3] - tcp[:3, 3])
-    # Rotating the TCP about its closing axis (x) by +-90 deg turns the pen (along TCP y) upright; choose the
-    # sign that puts the longer part down and the approach axis outward (reachable with a small joint 5).
-    upright = None
-    for sign in (1.0, -1.0):
-        rot = tcp[:3, :3] @ _rot_x(sign * math.pi / 2)
-        long_part = rot @ centre_in_tcp
-        if long_part[2] < 0:
-            upright = rot
-    assert upright is not None
-    long_below_m = abs(centre_in_tcp[1]) + pen.dims["half_length"]
-    hx = holder_pose[:2]
-    rim = holder_pose[2] + holder.dims["height"]
-    # In the upright grasp the pen hangs below the TCP; its centre sits at an offset we keep.
+    outward = np.append(tcp[:2, 3] / np.linalg.norm(tcp[:2, 3]), 0.0)
+    options = [tcp[:3, :3] @ _rot_x(sign * math.pi / 2) for sign in (1.0, -1.0)]
+    upright = max(options, key=lambda r: float(r[:, 2] @ outward))
     hang = upright @ centre_in_tcp
+    if hang[2] > 0.0:
+        raise ValueError("sim_expert: the pen was grasped with its longer part toward the base; cannot slot it")
     tip_below_tcp = -hang[2] + pen.dims["half_length"]
-    del axis, long_below_m
+    hx = holder_pose[:2]
+    turn_about_z = math.atan2(hx[1], hx[0]) - math.atan2(outward[1], outward[0])
+    upright_at_holder = rot_z(turn_about_z) @ upright
+    hang_at_holder = upright_at_holder @ centre_in_tcp
+    rim = holder_pose[2] + holder.dims["height"]
     over = np.eye(4)
-    over[:3, :3] = upright
-    over[:3, 3] = [hx[0] - hang[0], hx[1] - hang[1], rim + tip_below_tcp + 0.03]
+    over[:3, :3] = upright_at_holder
+    over[:3, 3] = [hx[0] - hang_at_holder[0], hx[1] - hang_at_holder[1], rim + tip_below_tcp + 0.025]
+    # Let go with the tip 4 cm inside: the pen drops the rest of the way and leans on the walls.
     inserted = over.copy()
-    inserted[2, 3] = rim + tip_below_tcp - min(0.05, holder.dims["height"] - holder.dims["bottom"] - 0.015)
+    inserted[2, 3] = rim + tip_below_tcp - 0.04
     turn = tcp.copy()
-    turn[2, 3] = max(tcp[2, 3], config.lift_m + 0.05)
+    turn[2, 3] = max(tcp[2, 3], 0.22)
     turned = turn.copy()
     turned[:3, :3] = upright
     retreat = inserted.copy()
-    retreat[:3, 3] -= 0.06 * upright[:, 2]
-    retreat[2, 3] += 0.03
+    retreat[:3, 3] -= 0.05 * upright_at_holder[:, 2]
+    retreat[2, 3] += 0.04
     return [
         Waypoint(turn, 0.0, linear=True, label="raise"),
-        Waypoint(turned, 0.0, linear=True, hold_ticks=1, label="turn upright"),
-        Waypoint(over, 0.0, hold_ticks=3, label="over holder"),
+        Waypoint(turned, 0.0, linear=True, hold_ticks=2, label="turn upright"),
+        Waypoint(over, 0.0, hold_ticks=3, label="carry"),
         Waypoint(inserted, 0.0, linear=True, hold_ticks=2, speed_m_per_tick=0.008, label="insert"),
         Waypoint(inserted, GRIPPER_MAX_OPENING_M * 0.6, hold_ticks=config.close_ticks, label="release"),
         Waypoint(retreat, GRIPPER_MAX_OPENING_M * 0.6, linear=True, hold_ticks=3, label="retreat"),

@@ -188,18 +188,22 @@ def _remove_lid(condition: str, rng: np.random.Generator, jitter_m: float, yaw_j
 
 def _slot_pen(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float) -> dict:
     plate_xy = np.array([0.27, 0.13])
-    holder_xy = np.array([0.29, -0.12])
+    # The holder stands a little further out than the other tasks' goals: the arm turns the pen upright with
+    # its gripper horizontal, which needs the wrist about 0.2 m from the base axis.
+    holder_xy = np.array([0.33, -0.12])
     if condition == "position":
         plate_xy = plate_xy + np.array([0.035, 0.035])  # 5 cm
     plate_xy = plate_xy + _jitter(rng, jitter_m)
     holder_xy = holder_xy + _jitter(rng, jitter_m)
     pen_xy = plate_xy + _jitter(rng, jitter_m * 0.5)
+    # The pen lies pointing away from the robot, the way a person puts it down in front of the arm.
+    pen_yaw = math.atan2(pen_xy[1], pen_xy[0]) + float(rng.uniform(-yaw_jitter, yaw_jitter))
     dims = _THIN_PEN if condition == "task" else _PEN
     rgba = {"color": PINK, "task": RED}.get(condition, YELLOW)
     objects = (
         ObjectSpec("plate", "plate", _PLATE, _at(plate_xy, 0.0), rgba=BLUE, free=False),
         ObjectSpec("pen", "capsule", dims, _at(pen_xy, _PLATE["height"] + dims["radius"] + 0.001),
-                   yaw_rad=float(rng.uniform(-yaw_jitter, yaw_jitter)), rgba=rgba, density_kg_m3=900.0),
+                   yaw_rad=pen_yaw, rgba=rgba, density_kg_m3=900.0),
         ObjectSpec("holder", "holder", _HOLDER, _at(holder_xy, 0.0), yaw_rad=float(rng.uniform(-0.2, 0.2)),
                    rgba=(0.3, 0.3, 0.35, 1.0), free=False),
     )
