@@ -91,3 +91,18 @@ def afi_affordance_subfields() -> list[PluginSpec]:
             "V_avoid: repels from the objects the instruction says to avoid ('Avoid the black cup.').",
         ),
     ]
+
+
+@hookimpl
+def afi_perception_models() -> list[PluginSpec]:
+    from afi_bt.plugins.perception.sim_segmentation import SimSegmentation, SimSegmentationConfig
+
+    return [
+        PluginSpec(
+            "sim_segmentation",
+            SimSegmentation,
+            SimSegmentationConfig,
+            "Ground-truth masks from a simulator's per-pixel object ids, matched to the phrase by label "
+            "('the carrot', 'yellow pen' -> 'pen'); empty on frames without segmentation.",
+        )
+    ]

@@ -136,12 +136,18 @@ def record_episode(
     actions: list[np.ndarray] = []
     success_step: int | None = None
     pending: list[np.ndarray] = []
+    expert_error = ""
     step = 0
     while step < max_steps:
         if success_step is not None and step - success_step >= config.settle_steps:
             break
         if not pending:
-            pending = list(expert.sample_chunks(obs, 1, 1.0, rng)[0][: config.expert_replan_steps])
+            try:
+                pending = list(expert.sample_chunks(obs, 1, 1.0, rng)[0][: config.expert_replan_steps])
+            except (ValueError, RuntimeError) as exc:
+                # A scripted expert refuses scenes it cannot solve; such an episode is simply not kept.
+                expert_error = f"expert gave up at tick {step}: {exc}"
+                break
         action = np.asarray(pending.pop(0), dtype=np.float32)
         for name in config.camera_names:
             images[name].append(resize_rgb(obs.cameras[name].rgb, size))
@@ -156,16 +162,21 @@ def record_episode(
             if outcome is not None and outcome.success:
                 success_step = step
     final = driver.outcome()
+    if expert_error or not actions:
+        success_step = None
+        reason = expert_error or "the expert commanded nothing"
+    else:
+        reason = final.reason if final is not None else "no outcome"
     return EpisodeRecord(
         task=spec.task,
         condition=spec.condition,
         seed=spec.seed,
         instruction=obs.instruction,
-        images={k: np.stack(v) for k, v in images.items()},
-        state=np.stack(states),
-        action=np.stack(actions),
+        images={k: np.asarray(v, dtype=np.uint8).reshape(-1, size, size, 3) for k, v in images.items()},
+        state=np.asarray(states, dtype=np.float32).reshape(-1, 7),
+        action=np.asarray(actions, dtype=np.float32).reshape(-1, 7),
         success=bool(success_step is not None and final is not None and final.success),
-        reason=final.reason if final is not None else "no outcome",
+        reason=reason,
     )
 
 

@@ -9,11 +9,31 @@ from dataclasses import dataclass
 # Headless rendering needs the EGL backend chosen before mujoco is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import importlib  # noqa: E402
+from typing import Any  # noqa: E402
+
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from mujoco import gl_context  # noqa: E402
 
 from afi_bt.types import CameraFrame, FloatArray  # noqa: E402
+
+#: MUJOCO_GL value -> module with that backend's GLContext.
+_GL_BACKENDS = {"egl": "mujoco.egl", "osmesa": "mujoco.osmesa", "glfw": "mujoco.glfw"}
+
+
+def _gl_context_class() -> Any:
+    """The GLContext class MUJOCO_GL asks for (default EGL), whatever imported mujoco first.
+
+    `mujoco.gl_context` fixes its backend when mujoco is first imported; a test or tool that imports mujoco
+    before this module would otherwise get GLFW, which needs a display.
+    """
+    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    if backend not in _GL_BACKENDS:
+        raise ValueError(
+            f"MUJOCO_GL={backend!r} is not one of {sorted(_GL_BACKENDS)}; use egl for headless rendering"
+        )
+    return importlib.import_module(_GL_BACKENDS[backend]).GLContext
+
 
 #: MuJoCo cameras look along their -z with y up; OpenCV cameras look along +z with y down.
 MUJOCO_TO_OPENCV = np.diag([1.0, -1.0, -1.0])
@@ -87,7 +107,9 @@ class CameraRig:
         for cam in cameras:
             cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, cam.name)
             if cam_id < 0:
-                raise ValueError(f"camera '{cam.name}' is not in the model; cameras there: {self.model_cameras()}")
+                raise ValueError(
+                    f"camera '{cam.name}' is not in the model; cameras there: {self.model_cameras()}"
+                )
             if cam.width > model.vis.global_.offwidth or cam.height > model.vis.global_.offheight:
                 raise ValueError(
                     f"camera '{cam.name}' is {cam.width}x{cam.height} but the offscreen buffer is "
@@ -96,12 +118,14 @@ class CameraRig:
                 )
             self._camera_ids[cam.name] = cam_id
         self._intrinsics = {
-            cam.name: intrinsics_from_fovy(float(model.cam_fovy[self._camera_ids[cam.name]]), cam.width, cam.height)
+            cam.name: intrinsics_from_fovy(
+                float(model.cam_fovy[self._camera_ids[cam.name]]), cam.width, cam.height
+            )
             for cam in cameras
         }
         width = max(c.width for c in cameras) if cameras else 1
         height = max(c.height for c in cameras) if cameras else 1
-        self._gl = gl_context.GLContext(width, height)
+        self._gl = _gl_context_class()(width, height)
         self._gl.make_current()
         self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
@@ -117,7 +141,9 @@ class CameraRig:
         self._closed = False
 
     def model_cameras(self) -> list[str]:
-        return [mujoco.mj_id2name(self._model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self._model.ncam)]
+        return [
+            mujoco.mj_id2name(self._model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self._model.ncam)
+        ]
 
     def intrinsics(self, name: str) -> FloatArray:
         return self._intrinsics[name].copy()

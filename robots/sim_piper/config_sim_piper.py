@@ -74,13 +74,17 @@ class SimPiperConfig:
                 f"of physics_timestep_s ({self.physics_timestep_s:g} s); for example 10 Hz with 0.002 s"
             )
         if not 0.0 < self.max_joint_step_rad <= 1.0:
-            raise ValueError(f"max_joint_step_rad must be in (0, 1] rad per tick, got {self.max_joint_step_rad}")
+            raise ValueError(
+                f"max_joint_step_rad must be in (0, 1] rad per tick, got {self.max_joint_step_rad}"
+            )
         if self.settle_s < 0.0:
             raise ValueError(f"settle_s must be >= 0 s, got {self.settle_s}")
         if not 0.0 <= self.reset_jitter_m <= 0.05:
             raise ValueError(f"reset_jitter_m must be between 0 and 0.05 m, got {self.reset_jitter_m}")
         if not 0.0 <= self.reset_yaw_jitter_rad <= 0.8:
-            raise ValueError(f"reset_yaw_jitter_rad must be between 0 and 0.8 rad, got {self.reset_yaw_jitter_rad}")
+            raise ValueError(
+                f"reset_yaw_jitter_rad must be between 0 and 0.8 rad, got {self.reset_yaw_jitter_rad}"
+            )
 
     @property
     def substeps(self) -> int:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from afi_bt.robots.sim_piper.model import matrix_from_quat, rot_z
+from afi_bt.robots.sim_piper.tasks import SceneSpec
 
 from afi_bt.kinematics.piper_description import (
     FLANGE_TO_TCP_M,
@@ -14,8 +16,6 @@ from afi_bt.kinematics.piper_description import (
     PIPER_JOINT_LIMITS_RAD,
     dh_link_transform,
 )
-from afi_bt.robots.sim_piper.model import matrix_from_quat, rot_y, rot_z
-from afi_bt.robots.sim_piper.tasks import SceneSpec
 from afi_bt.types import ACTION_DIM, FloatArray, Observation
 
 # -- kinematics (numpy, from the same DH table as the model) -------------------------------------------------
@@ -62,10 +62,12 @@ def _rotation_error(target: FloatArray, current: FloatArray) -> FloatArray:
         return np.zeros(3)
     axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
     norm = np.linalg.norm(axis)
-    if norm < 1e-9:
+    if norm < 1e-9 and angle > math.pi / 2:
         # A half turn: the axis is the eigenvector of r with eigenvalue 1.
         w, v = np.linalg.eigh((r + r.T) / 2.0)
         return math.pi * v[:, int(np.argmax(w))]
+    if norm < 1e-12:
+        return np.zeros(3)
     return axis / norm * angle
 
 
@@ -84,10 +86,15 @@ def solve_ik(
     joint 5 stops at 1.22 rad), a second solve weights the orientation lightly, so the position is still met
     and the gripper tilts as little as the limits allow; `ok` then reports whether the position was met.
     """
-    q, pos_err, rot_err = _dls(target, seed, iterations, tolerance_m, tolerance_rad, orientation_weight, damping)
+    q, pos_err, rot_err = _dls(
+        target, seed, iterations, tolerance_m, tolerance_rad, orientation_weight, damping
+    )
     if pos_err < 3 * tolerance_m and rot_err < 3 * tolerance_rad:
         return q, True
-    q2, pos_err2, rot_err2 = _dls(target, q, iterations, tolerance_m, 10.0, 0.05, damping)
+    # Lock the wrist rolls (joints 4, 6) at the seed: with joint 5 at its stop they would otherwise spin to
+    # shave off a little orientation error.
+    locked = np.array([False, False, False, True, False, True])
+    q2, pos_err2, rot_err2 = _dls(target, seed, iterations, tolerance_m, 10.0, 0.05, damping, locked)
     return q2, bool(pos_err2 < 3 * tolerance_m and rot_err2 < 1.0)
 
 
@@ -99,6 +106,7 @@ def _dls(
     tolerance_rad: float,
     orientation_weight: float,
     damping: float,
+    locked: np.ndarray | None = None,
 ) -> tuple[FloatArray, float, float]:
     q = np.clip(np.asarray(seed, float).copy(), PIPER_JOINT_LIMITS_RAD[:, 0], PIPER_JOINT_LIMITS_RAD[:, 1])
     for _ in range(iterations):
@@ -109,8 +117,11 @@ def _dls(
             break
         r = pose[:3, 3] - origins
         lin = np.column_stack(
-            [axes[:, 1] * r[:, 2] - axes[:, 2] * r[:, 1], axes[:, 2] * r[:, 0] - axes[:, 0] * r[:, 2],
-             axes[:, 0] * r[:, 1] - axes[:, 1] * r[:, 0]]
+            [
+                axes[:, 1] * r[:, 2] - axes[:, 2] * r[:, 1],
+                axes[:, 2] * r[:, 0] - axes[:, 0] * r[:, 2],
+                axes[:, 0] * r[:, 1] - axes[:, 1] * r[:, 0],
+            ]
         )
         jac = np.vstack([lin.T, orientation_weight * axes.T])
         err = np.concatenate([dp, orientation_weight * dr])
@@ -119,6 +130,8 @@ def _dls(
         # make up for them (instead of the clamp silently eating the step).
         lower, upper = PIPER_JOINT_LIMITS_RAD[:, 0], PIPER_JOINT_LIMITS_RAD[:, 1]
         blocked = ((q <= lower + 1e-6) & (step < 0)) | ((q >= upper - 1e-6) & (step > 0))
+        if locked is not None:
+            blocked |= locked
         if blocked.any():
             jac = jac * ~blocked
             step = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
@@ -188,6 +201,8 @@ class Waypoint:
         hold_ticks: ticks to stay at the pose afterwards (for the servos to settle or the gripper to close).
         speed_m_per_tick: Cartesian speed (a slower descent lands a grasp more precisely).
         label: what this step is ("descend", "close", ...), for plans a person reads.
+        exact: the orientation must be met (grasps, placements); otherwise the approach axis may tilt outward
+            as far as the joint limits need (the Piper cannot point straight down high above the table).
     """
 
     pose: FloatArray
@@ -196,6 +211,7 @@ class Waypoint:
     hold_ticks: int = 0
     speed_m_per_tick: float = 0.02
     label: str = ""
+    exact: bool = False
 
 
 @dataclass
@@ -227,7 +243,9 @@ class ExpertConfig:
         if not 0.0 < self.max_joint_step_rad <= 0.5:
             raise ValueError(f"max_joint_step_rad must be in (0, 0.5] rad, got {self.max_joint_step_rad}")
         if not 0.0 < self.max_rotation_step_rad <= 0.5:
-            raise ValueError(f"max_rotation_step_rad must be in (0, 0.5] rad, got {self.max_rotation_step_rad}")
+            raise ValueError(
+                f"max_rotation_step_rad must be in (0, 0.5] rad, got {self.max_rotation_step_rad}"
+            )
         if self.hover_m <= 0.0 or self.lift_m <= 0.0:
             raise ValueError("hover_m and lift_m must be positive heights in m")
         if self.close_ticks < 1:
@@ -245,6 +263,8 @@ def interpolate(
     q = np.asarray(q_start, float).copy()
     pose = pose_start
     for wp in waypoints:
+        if not wp.exact:
+            wp = replace(wp, pose=reachable_pose(wp.pose, q))
         if wp.linear:
             dist = float(np.linalg.norm(wp.pose[:3, 3] - pose[:3, 3]))
             angle = float(np.linalg.norm(_rotation_error(wp.pose[:3, :3], pose[:3, :3])))
@@ -256,10 +276,10 @@ def interpolate(
                 target = np.eye(4)
                 target[:3, :3] = _slerp_matrix(pose[:3, :3], wp.pose[:3, :3], s)
                 target[:3, 3] = pose[:3, 3] + s * (wp.pose[:3, 3] - pose[:3, 3])
-                q, _ = solve_ik(target, q, iterations=10)
+                q, _ = solve_ik(target, q, iterations=20)
                 rows.append(np.append(q, wp.gripper_m))
         else:
-            q_end, _ = solve_ik(wp.pose, q)
+            q_end = _solve_ik_near(wp.pose, q)
             # Smoothstep timing doubles the peak speed of a linear ramp: budget for it.
             n = max(1, math.ceil(1.5 * float(np.abs(q_end - q).max()) / config.max_joint_step_rad))
             q0 = q
@@ -273,6 +293,56 @@ def interpolate(
     return np.array(rows).reshape(-1, ACTION_DIM), marks
 
 
+def _tilted(pose: FloatArray, angle_rad: float) -> FloatArray:
+    """`pose` with its approach axis tilted outward (away from the base) by `angle_rad` about the TCP."""
+    radial = np.array([pose[0, 3], pose[1, 3], 0.0])
+    radial /= max(1e-9, float(np.linalg.norm(radial)))
+    axis = np.cross([0.0, 0.0, 1.0], radial)
+    out = pose.copy()
+    for sign in (1.0, -1.0):
+        k = sign * axis
+        kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        rot = np.eye(3) + math.sin(angle_rad) * kx + (1 - math.cos(angle_rad)) * kx @ kx
+        out[:3, :3] = rot @ pose[:3, :3]
+        if out[:3, 2] @ radial >= pose[:3, 2] @ radial:
+            return out
+    return out
+
+
+def reachable_pose(pose: FloatArray, seed: FloatArray) -> FloatArray:
+    """`pose`, or the least outward-tilted version of it that the IK meets exactly (up to 0.9 rad)."""
+    for k in range(10):
+        candidate = _tilted(pose, 0.1 * k) if k else pose
+        _, _, ok_exact = _exact_ik(candidate, seed)
+        if ok_exact:
+            return candidate
+    return pose
+
+
+def _exact_ik(target: FloatArray, seed: FloatArray) -> tuple[FloatArray, float, bool]:
+    q, pos_err, rot_err = _dls(target, seed, 60, 5e-4, 5e-3, 0.3, 0.02)
+    return q, pos_err, bool(pos_err < 1.5e-3 and rot_err < 1.5e-2)
+
+
+def _solve_ik_near(target: FloatArray, q: FloatArray) -> FloatArray:
+    """IK from `q` and from its wrist-flipped twin (joint 5 mirrored), the nearest solution that reaches.
+
+    Pitching the gripper from pointing down to pointing outward takes joint 5 through zero, the wrist
+    singularity where a local solver started on one side stalls; the mirrored seed starts on the other side.
+    """
+    flipped = q.copy()
+    flipped[3] = 0.0
+    flipped[4] = -q[4]
+    best, best_cost = None, math.inf
+    for seed in (q, flipped):
+        sol, ok = solve_ik(target, seed)
+        cost = float(np.abs(sol - q).max()) + (0.0 if ok else 10.0)
+        if cost < best_cost:
+            best, best_cost = sol, cost
+    assert best is not None
+    return best
+
+
 def _smooth(s: float) -> float:
     return s * s * (3.0 - 2.0 * s)
 
@@ -281,11 +351,6 @@ def _smooth(s: float) -> float:
 
 
 def _yaw_of(pose7: FloatArray) -> float:
-    r = matrix_from_quat(pose7[3:7])
-    return math.atan2(r[1, 0], r[0, 0])
-
-
-def _x_axis_yaw(pose7: FloatArray) -> float:
     r = matrix_from_quat(pose7[3:7])
     return math.atan2(r[1, 0], r[0, 0])
 
@@ -304,7 +369,7 @@ def plan_grasp(spec: SceneSpec, poses: dict[str, FloatArray]) -> _Grasp:
     p = np.asarray(poses[obj.name])
     centre = p[:3].copy()
     if obj.shape == "capsule":
-        axis_yaw = _x_axis_yaw(p)
+        axis_yaw = _yaw_of(p)
         grip = centre.copy()
         if spec.task == "slot_pen":
             # Grasp off-centre, toward the end away from the base, so that after the wrist turns the pen
@@ -312,7 +377,7 @@ def plan_grasp(spec: SceneSpec, poses: dict[str, FloatArray]) -> _Grasp:
             axis = np.array([math.cos(axis_yaw), math.sin(axis_yaw), 0.0])
             if axis[:2] @ centre[:2] < 0:
                 axis = -axis
-            grip[:2] += 0.045 * axis[:2]
+            grip[:2] += (obj.dims["half_length"] - 0.015) * axis[:2]
         grip[2] = centre[2] + 0.002
         width = 2 * obj.dims["radius"]
         return _Grasp(top_down(grip, grasp_yaw(grip, axis_yaw)), min(GRIPPER_MAX_OPENING_M, width + 0.035))
@@ -344,8 +409,16 @@ def pick_waypoints(grasp: _Grasp, config: ExpertConfig, lift_z: float) -> list[W
     lifted[2, 3] = max(lift_z, grasp.pose[2, 3] + 0.06)
     return [
         Waypoint(above, grasp.open_m, hold_ticks=1, label="approach"),
-        Waypoint(grasp.pose, grasp.open_m, linear=True, hold_ticks=2, speed_m_per_tick=0.012, label="descend"),
-        Waypoint(grasp.pose, 0.0, hold_ticks=config.close_ticks, label="close"),
+        Waypoint(
+            grasp.pose,
+            grasp.open_m,
+            linear=True,
+            hold_ticks=2,
+            speed_m_per_tick=0.012,
+            label="descend",
+            exact=True,
+        ),
+        Waypoint(grasp.pose, 0.0, hold_ticks=config.close_ticks, label="close", exact=True),
         Waypoint(lifted, 0.0, linear=True, hold_ticks=1, speed_m_per_tick=0.015, label="lift"),
     ]
 
@@ -391,8 +464,10 @@ def place_waypoints(
     retreat[2, 3] = above[2, 3] + 0.03
     return [
         Waypoint(above, 0.0, hold_ticks=1, label="carry"),
-        Waypoint(place, 0.0, linear=True, hold_ticks=2, speed_m_per_tick=0.012, label="lower"),
-        Waypoint(place, GRIPPER_MAX_OPENING_M * 0.7, hold_ticks=config.close_ticks, label="release"),
+        Waypoint(place, 0.0, linear=True, hold_ticks=2, speed_m_per_tick=0.012, label="lower", exact=True),
+        Waypoint(
+            place, GRIPPER_MAX_OPENING_M * 0.7, hold_ticks=config.close_ticks, label="release", exact=True
+        ),
         Waypoint(retreat, GRIPPER_MAX_OPENING_M * 0.7, linear=True, hold_ticks=3, label="retreat"),
     ]
 
@@ -410,11 +485,21 @@ def _slot_pen_place(
     pen, holder = spec.pick, spec.goal
     centre_in_tcp = tcp[:3, :3].T @ (pen_pose[:3] - tcp[:3, 3])
     outward = np.append(tcp[:2, 3] / np.linalg.norm(tcp[:2, 3]), 0.0)
-    options = [tcp[:3, :3] @ _rot_x(sign * math.pi / 2) for sign in (1.0, -1.0)]
+    # The upright posture is built from an ideal grasp frame whose closing axis is exactly tangential, so the
+    # pitch is joint 5 alone; the arm gets there in joint space (through the wrist singularity at joint 5 = 0,
+    # where a Cartesian path would spin joints 4 and 6).
+    raised = tcp.copy()
+    raised[2, 3] = max(tcp[2, 3], 0.22)
+    tangent_yaw = math.atan2(outward[1], outward[0]) + math.pi / 2
+    now_yaw = math.atan2(tcp[1, 0], tcp[0, 0])
+    rolled = top_down(raised[:3, 3], tangent_yaw + math.pi * round((now_yaw - tangent_yaw) / math.pi))
+    options = [rolled[:3, :3] @ _rot_x(sign * math.pi / 2) for sign in (1.0, -1.0)]
     upright = max(options, key=lambda r: float(r[:, 2] @ outward))
     hang = upright @ centre_in_tcp
     if hang[2] > 0.0:
-        raise ValueError("sim_expert: the pen was grasped with its longer part toward the base; cannot slot it")
+        raise ValueError(
+            "sim_expert: the pen was grasped with its longer part toward the base; cannot slot it"
+        )
     tip_below_tcp = -hang[2] + pen.dims["half_length"]
     hx = holder_pose[:2]
     turn_about_z = math.atan2(hx[1], hx[0]) - math.atan2(outward[1], outward[0])
@@ -424,22 +509,24 @@ def _slot_pen_place(
     over = np.eye(4)
     over[:3, :3] = upright_at_holder
     over[:3, 3] = [hx[0] - hang_at_holder[0], hx[1] - hang_at_holder[1], rim + tip_below_tcp + 0.025]
-    # Let go with the tip 4 cm inside: the pen drops the rest of the way and leans on the walls.
+    # Let go with the tip 3 cm inside: the pen drops the rest of the way and leans on the walls. (Lower, the
+    # Piper could not keep the gripper horizontal: joint 5 stops at -1.22 rad.)
     inserted = over.copy()
-    inserted[2, 3] = rim + tip_below_tcp - 0.04
-    turn = tcp.copy()
-    turn[2, 3] = max(tcp[2, 3], 0.22)
-    turned = turn.copy()
+    inserted[2, 3] = rim + tip_below_tcp - 0.03
+    turned = rolled.copy()
     turned[:3, :3] = upright
     retreat = inserted.copy()
     retreat[:3, 3] -= 0.05 * upright_at_holder[:, 2]
     retreat[2, 3] += 0.04
     return [
-        Waypoint(turn, 0.0, linear=True, label="raise"),
-        Waypoint(turned, 0.0, linear=True, hold_ticks=2, label="turn upright"),
-        Waypoint(over, 0.0, hold_ticks=3, label="carry"),
-        Waypoint(inserted, 0.0, linear=True, hold_ticks=2, speed_m_per_tick=0.008, label="insert"),
-        Waypoint(inserted, GRIPPER_MAX_OPENING_M * 0.6, hold_ticks=config.close_ticks, label="release"),
+        Waypoint(turned, 0.0, hold_ticks=2, label="turn upright", exact=True),
+        Waypoint(over, 0.0, hold_ticks=3, label="carry", exact=True),
+        Waypoint(
+            inserted, 0.0, linear=True, hold_ticks=2, speed_m_per_tick=0.008, label="insert", exact=True
+        ),
+        Waypoint(
+            inserted, GRIPPER_MAX_OPENING_M * 0.6, hold_ticks=config.close_ticks, label="release", exact=True
+        ),
         Waypoint(retreat, GRIPPER_MAX_OPENING_M * 0.6, linear=True, hold_ticks=3, label="retreat"),
     ]
 
@@ -458,6 +545,7 @@ class _Plan:
     start_tick: int
     marks: list[tuple[str, int]] = field(default_factory=list)
     phase: str = "pick"
+    corrected: bool = False
 
     def end_of(self, label: str) -> int:
         for name, tick in self.marks:
@@ -485,10 +573,20 @@ class SimExpert:
         self.chunk_length = self.config.chunk_length
         self._plan: _Plan | None = None
         self._attempts = 0
+        self._last_tick = -1
 
     def reset(self) -> None:
         self._plan = None
         self._attempts = 0
+        self._last_tick = -1
+
+    @property
+    def finished(self) -> bool:
+        """The plan has been played to its end (the object placed and the gripper withdrawn, or given up)."""
+        plan = self._plan
+        if plan is None or plan.phase == "pick":
+            return False
+        return self._last_tick >= plan.start_tick + len(plan.actions) - 1
 
     def sample_chunks(
         self, observation: Observation, num_samples: int, noise_std: float, rng: np.random.Generator
@@ -502,6 +600,7 @@ class SimExpert:
                 "drive a real arm or another simulator"
             )
         tick = int(extras["tick"])
+        self._last_tick = tick
         spec: SceneSpec = extras["scene"]
         poses = {k: np.asarray(v) for k, v in extras["object_poses"].items()}
         q = np.asarray(observation.joint_positions_rad, float)
@@ -534,6 +633,17 @@ class SimExpert:
                 self._plan = self._pick_plan(spec, poses, q, tick)
             else:
                 self._plan = _Plan(np.append(q, GRIPPER_MAX_OPENING_M)[None], tick, phase="give up")
+        elif (
+            plan.phase == "place"
+            and not plan.corrected
+            and spec.task != "slot_pen"
+            and tick >= plan.end_of("carry")
+            and self._holding(spec, poses, q, gripper_m)
+        ):
+            # Above the goal: measure the object in the hand again and correct the placing (it may have
+            # slipped a little while the arm swung over).
+            self._plan = self._place_plan(spec, poses, q, tick)
+            self._plan.corrected = True
         elif deviated and plan.phase == "pick":
             self._plan = self._pick_plan(spec, poses, q, tick)
         elif deviated and plan.phase == "place":
@@ -542,7 +652,9 @@ class SimExpert:
             else:
                 self._plan = self._pick_plan(spec, poses, q, tick)
 
-    def _holding(self, spec: SceneSpec, poses: dict[str, FloatArray], q: FloatArray, gripper_m: float) -> bool:
+    def _holding(
+        self, spec: SceneSpec, poses: dict[str, FloatArray], q: FloatArray, gripper_m: float
+    ) -> bool:
         tcp = tcp_pose(q)
         obj = poses[spec.pick.name]
         near = float(np.linalg.norm(obj[:3] - tcp[:3, 3])) < 0.09
@@ -581,14 +693,9 @@ class SimExpert:
         moved = poses[obj_name].copy()
         moved[:3] = poses[obj_name][:3] + (planned_tcp[:3, 3] - measured_tcp[:3, 3])
         shifted[obj_name] = moved
-        tail, marks = interpolate(q_from, planned_tcp, place_waypoints(spec, shifted, planned_tcp, self.config), self.config)
+        tail, marks = interpolate(
+            q_from, planned_tcp, place_waypoints(spec, shifted, planned_tcp, self.config), self.config
+        )
         actions = np.vstack([head, tail]) if len(head) else tail
         marks = [(name, t + len(head)) for name, t in marks]
         return _Plan(actions, tick, marks, phase="place")
-
-
-def rot_yaw(angle: float) -> FloatArray:
-    return rot_z(angle)
-
-
-__all__ = ["ExpertConfig", "SimExpert", "rot_y", "solve_ik", "tcp_pose", "top_down"]

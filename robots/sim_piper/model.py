@@ -19,7 +19,17 @@ from afi_bt.types import FloatArray
 #: Names the driver, the cameras and the tests look up in the compiled model (the URDF uses the same joints).
 ARM_JOINT_NAMES = tuple(f"joint{i}" for i in range(1, 7))
 FINGER_JOINT_NAMES = ("finger_left_joint", "finger_right_joint")
-ARM_BODY_NAMES = ("base_link", "link1", "link2", "link3", "link4", "link5", "link6", "finger_left", "finger_right")
+ARM_BODY_NAMES = (
+    "base_link",
+    "link1",
+    "link2",
+    "link3",
+    "link4",
+    "link5",
+    "link6",
+    "finger_left",
+    "finger_right",
+)
 FINGER_PAD_GEOMS = ("finger_left_pad", "finger_right_pad")
 TCP_SITE = "tcp"
 GRIPPER_ACTUATOR = "gripper"
@@ -139,7 +149,7 @@ def dh_body_frame(link: ModifiedDHLink) -> tuple[FloatArray, FloatArray]:
 def _link_capsule(index: int) -> str:
     """A capsule along link i from its joint to the next joint (via the DH corner), for contacts and looks."""
     radius = LINK_RADIUS_M[index]
-    cls = 'contype="{}" conaffinity="{}"'.format(ARM_CONTYPE, ARM_CONAFFINITY)
+    cls = f'contype="{ARM_CONTYPE}" conaffinity="{ARM_CONAFFINITY}"'
     if index + 1 < len(PIPER_DH):
         end, _ = dh_body_frame(PIPER_DH[index + 1])
     else:
@@ -166,14 +176,12 @@ class ArmMJCF:
         actuator: the seven position servos (six joints, one gripper opening).
         tendon: the gripper-opening tendon (sum of both finger slides).
         equality: the mirror constraint between the fingers.
-        contact: explicit contact exclusions.
     """
 
     worldbody: str
     actuator: str
     tendon: str
     equality: str
-    contact: str
 
 
 def build_arm_mjcf(wrist_fovy_deg: float = 70.0) -> ArmMJCF:
@@ -265,7 +273,6 @@ def build_arm_mjcf(wrist_fovy_deg: float = 70.0) -> ArmMJCF:
         actuator="\n".join(actuator),
         tendon=tendon,
         equality=equality,
-        contact="",
     )
 
 
@@ -279,8 +286,8 @@ class FrontCameraPlacement:
         fovy_deg: vertical field of view.
     """
 
-    eye_m: tuple[float, float, float] = (0.66, 0.0, 0.40)
-    target_m: tuple[float, float, float] = (0.26, 0.0, 0.0)
+    eye_m: tuple[float, float, float] = (0.64, 0.0, 0.36)
+    target_m: tuple[float, float, float] = (0.24, 0.0, 0.03)
     fovy_deg: float = 58.0
 
 

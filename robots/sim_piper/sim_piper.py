@@ -10,8 +10,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-
-from afi_bt.kinematics.piper_description import GRIPPER_MAX_OPENING_M, PIPER_HOME_RAD, PIPER_JOINT_LIMITS_RAD  # noqa: E402
 from afi_bt.robots.sim_piper.cameras import CameraRig, CameraSetup  # noqa: E402
 from afi_bt.robots.sim_piper.config_sim_piper import SimPiperConfig  # noqa: E402
 from afi_bt.robots.sim_piper.model import (  # noqa: E402
@@ -20,13 +18,21 @@ from afi_bt.robots.sim_piper.model import (  # noqa: E402
     FINGER_JOINT_NAMES,
     FINGER_PAD_GEOMS,
     FRONT_CAMERA,
-    GRIPPER_ACTUATOR,
     TCP_SITE,
     WRIST_CAMERA,
     FrontCameraPlacement,
     build_scene_xml,
 )
-from afi_bt.robots.sim_piper.tasks import SceneSpec, SceneState, build_scene_spec, geometry_key, judge, scene_objects_mjcf  # noqa: E402
+from afi_bt.robots.sim_piper.tasks import (  # noqa: E402
+    SceneSpec,
+    SceneState,
+    build_scene_spec,
+    geometry_key,
+    judge,
+    scene_objects_mjcf,
+)
+
+from afi_bt.kinematics.piper_description import GRIPPER_MAX_OPENING_M, PIPER_HOME_RAD, PIPER_JOINT_LIMITS_RAD  # noqa: E402
 from afi_bt.types import EpisodeOutcome, EpisodeSpec, FloatArray, Observation  # noqa: E402
 
 #: Object ids in segmentation images: the table and the robot come first, then the task's objects.
@@ -280,14 +286,17 @@ class SimPiper:
         """Object name -> (7,) position (m) and quaternion (w, x, y, z) in the base frame."""
         scene, data = self._require()
         return {
-            name: np.concatenate([data.xpos[body], data.xquat[body]]) for name, body in scene.object_bodies.items()
+            name: np.concatenate([data.xpos[body], data.xquat[body]])
+            for name, body in scene.object_bodies.items()
         }
 
     def scene_state(self, data: mujoco.MjData | None = None) -> SceneState:
         """What the success predicates read, from `data` (default: the live simulation)."""
         scene, live = self._require()
         data = live if data is None else data
-        poses = {name: np.concatenate([data.xpos[b], data.xquat[b]]) for name, b in scene.object_bodies.items()}
+        poses = {
+            name: np.concatenate([data.xpos[b], data.xquat[b]]) for name, b in scene.object_bodies.items()
+        }
         speeds = {
             name: float(np.linalg.norm(data.qvel[adr : adr + 3])) for name, adr in scene.object_dofs.items()
         }
@@ -340,10 +349,18 @@ class SimPiper:
         c = self.config
         setups = []
         if c.render_front:
-            setups.append(CameraSetup(FRONT_CAMERA, c.image_width, c.image_height, c.front_depth, c.front_segmentation))
+            setups.append(
+                CameraSetup(FRONT_CAMERA, c.image_width, c.image_height, c.front_depth, c.front_segmentation)
+            )
         if c.render_wrist:
             setups.append(
-                CameraSetup(WRIST_CAMERA, c.wrist_image_width, c.wrist_image_height, c.wrist_depth, c.wrist_segmentation)
+                CameraSetup(
+                    WRIST_CAMERA,
+                    c.wrist_image_width,
+                    c.wrist_image_height,
+                    c.wrist_depth,
+                    c.wrist_segmentation,
+                )
             )
         return setups
 
@@ -353,7 +370,11 @@ class SimPiper:
             if self._rig is not None:
                 self._rig.close()
             self._rig = CameraRig(
-                scene.model, self._rig_setups(), scene.geom_object_ids, scene.labels, shadows=self.config.shadows
+                scene.model,
+                self._rig_setups(),
+                scene.geom_object_ids,
+                scene.labels,
+                shadows=self.config.shadows,
             )
             self._rig_model = scene.model
         return self._rig
@@ -364,11 +385,11 @@ class SimPiper:
         scratch = self._scratch
         assert scratch is not None
         mujoco.mj_copyData(scratch, scene.model, data)
-        mujoco.mj_step(scene.model, scratch, nstep=max(1, round(self.config.settle_s / scene.model.opt.timestep)))
+        mujoco.mj_step(
+            scene.model, scratch, nstep=max(1, round(self.config.settle_s / scene.model.opt.timestep))
+        )
         mujoco.mj_forward(scene.model, scratch)
-        settled = judge(self._spec, self.scene_state(scratch))  # type: ignore[arg-type]
+        settled = judge(self.scene_spec, self.scene_state(scratch))
         if settled.success:
             return verdict
         return EpisodeOutcome(False, f"not stable: after {self.config.settle_s:g} s {settled.reason}")
-
-

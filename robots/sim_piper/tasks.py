@@ -7,9 +7,16 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from afi_bt.robots.sim_piper.model import (
+    WORLD_CONAFFINITY,
+    WORLD_CONTYPE,
+    fmt,
+    matrix_from_quat,
+    quat_from_matrix,
+    rot_z,
+)
 
 from afi_bt.types import EpisodeOutcome, FloatArray
-from afi_bt.robots.sim_piper.model import WORLD_CONAFFINITY, WORLD_CONTYPE, fmt, matrix_from_quat, quat_from_matrix, rot_z
 
 TASKS = ("place_carrot", "remove_lid", "slot_pen", "stack_tape")
 CONDITIONS = ("id", "position", "color", "task", "background")
@@ -90,7 +97,9 @@ class SceneSpec:
         for obj in self.objects:
             if obj.name == name:
                 return obj
-        raise KeyError(f"no object '{name}' in the {self.task} scene; objects: {[o.name for o in self.objects]}")
+        raise KeyError(
+            f"no object '{name}' in the {self.task} scene; objects: {[o.name for o in self.objects]}"
+        )
 
     @property
     def pick(self) -> ObjectSpec:
@@ -107,12 +116,18 @@ _CARROT = {"radius": 0.012, "half_length": 0.038}
 _SAUSAGE = {"radius": 0.0135, "half_length": 0.036}
 _POT = {"inner_radius": 0.065, "wall": 0.008, "height": 0.075, "bottom": 0.006}
 _PLATE = {"radius": 0.075, "height": 0.012}
-_LID = {"radius": 0.077, "thickness": 0.006, "handle_length": 0.05, "handle_width": 0.014, "handle_height": 0.022}
+_LID = {
+    "radius": 0.077,
+    "thickness": 0.006,
+    "handle_length": 0.05,
+    "handle_width": 0.014,
+    "handle_height": 0.022,
+}
 _PLATTER = {"half_x": 0.105, "half_y": 0.18, "height": 0.01}
 _CUP = {"radius": 0.033, "height": 0.09}
-_HOLDER = {"inner_half": 0.022, "wall": 0.006, "height": 0.085, "bottom": 0.006}
-_PEN = {"radius": 0.0065, "half_length": 0.065}
-_THIN_PEN = {"radius": 0.0045, "half_length": 0.07}
+_HOLDER = {"inner_half": 0.022, "wall": 0.006, "height": 0.095, "bottom": 0.006}
+_PEN = {"radius": 0.0065, "half_length": 0.07}
+_THIN_PEN = {"radius": 0.0045, "half_length": 0.072}
 _TAPE = {"outer_radius": 0.045, "inner_radius": 0.028, "height": 0.028, "segments": 12}
 _WIDE_TAPE = {"outer_radius": 0.04, "inner_radius": 0.024, "height": 0.045, "segments": 8}
 
@@ -145,15 +160,28 @@ def _place_carrot(condition: str, rng: np.random.Generator, jitter_m: float, yaw
     plate_xy = plate_xy + _jitter(rng, jitter_m)
     pot_xy = pot_xy + _jitter(rng, jitter_m)
     item_xy = plate_xy + _jitter(rng, jitter_m * 0.5)
-    name, dims, rgba = ("sausage", _SAUSAGE, (0.62, 0.24, 0.14, 1.0)) if condition == "task" else ("carrot", _CARROT, ORANGE)
+    name, dims, rgba = (
+        ("sausage", _SAUSAGE, (0.62, 0.24, 0.14, 1.0)) if condition == "task" else ("carrot", _CARROT, ORANGE)
+    )
     plate_rgba = BLUE if condition == "color" else GREEN
     objects = (
         ObjectSpec("plate", "plate", _PLATE, _at(plate_xy, 0.0), rgba=plate_rgba, free=False),
-        ObjectSpec(name, "capsule", dims, _at(item_xy, _PLATE["height"] + dims["radius"] + 0.001),
-                   yaw_rad=float(rng.uniform(-yaw_jitter, yaw_jitter)), rgba=rgba, density_kg_m3=700.0),
+        ObjectSpec(
+            name,
+            "capsule",
+            dims,
+            _at(item_xy, _PLATE["height"] + dims["radius"] + 0.001),
+            yaw_rad=float(rng.uniform(-yaw_jitter, yaw_jitter)),
+            rgba=rgba,
+            density_kg_m3=700.0,
+        ),
         ObjectSpec("pot", "pot", _POT, _at(pot_xy, 0.0), rgba=(0.25, 0.25, 0.28, 1.0), free=False),
     )
-    instruction = "Pick up the sausage and place it in the pot." if condition == "task" else INSTRUCTIONS["place_carrot"]
+    instruction = (
+        "Pick up the sausage and place it in the pot."
+        if condition == "task"
+        else INSTRUCTIONS["place_carrot"]
+    )
     return {"objects": objects, "roles": {"pick": name, "goal": "pot"}, "instruction": instruction}
 
 
@@ -170,27 +198,48 @@ def _remove_lid(condition: str, rng: np.random.Generator, jitter_m: float, yaw_j
     region = 1.0 if rng.uniform() < 0.5 else -1.0
     objects = [
         ObjectSpec("pot", "pot", _POT, _at(pot_xy, 0.0), rgba=(0.25, 0.25, 0.28, 1.0), free=False),
-        ObjectSpec("lid", "lid", _LID, _at(lid_xy, lid_z), yaw_rad=float(rng.uniform(-yaw_jitter, yaw_jitter)),
-                   rgba=GREY_LID if condition == "color" else STEEL, density_kg_m3=1600.0),
-        ObjectSpec("platter", "platter", _PLATTER, _at(platter_xy, 0.0), rgba=(0.86, 0.78, 0.6, 1.0), free=False),
+        ObjectSpec(
+            "lid",
+            "lid",
+            _LID,
+            _at(lid_xy, lid_z),
+            yaw_rad=float(rng.uniform(-yaw_jitter, yaw_jitter)),
+            rgba=GREY_LID if condition == "color" else STEEL,
+            density_kg_m3=1600.0,
+        ),
+        ObjectSpec(
+            "platter", "platter", _PLATTER, _at(platter_xy, 0.0), rgba=(0.86, 0.78, 0.6, 1.0), free=False
+        ),
     ]
     instruction = INSTRUCTIONS["remove_lid"]
     roles = {"pick": "lid", "goal": "platter"}
     if condition == "task":
         cup_xy = platter_xy + np.array([0.0, -region * _PLATTER["half_y"] / 2]) + _jitter(rng, jitter_m * 0.5)
-        objects.append(ObjectSpec("black cup", "cup", _CUP, _at(cup_xy, _PLATTER["height"] + _CUP["height"] / 2 + 0.001),
-                                  rgba=(0.05, 0.05, 0.05, 1.0), density_kg_m3=400.0))
+        objects.append(
+            ObjectSpec(
+                "black cup",
+                "cup",
+                _CUP,
+                _at(cup_xy, _PLATTER["height"] + _CUP["height"] / 2 + 0.001),
+                rgba=(0.05, 0.05, 0.05, 1.0),
+                density_kg_m3=400.0,
+            )
+        )
         instruction += " Avoid the black cup."
         roles["avoid"] = "black cup"
-    return {"objects": tuple(objects), "roles": roles, "instruction": instruction,
-            "goal_offset_m": (0.0, float(region * _PLATTER["half_y"] / 2))}
+    return {
+        "objects": tuple(objects),
+        "roles": roles,
+        "instruction": instruction,
+        "goal_offset_m": (0.0, float(region * _PLATTER["half_y"] / 2)),
+    }
 
 
 def _slot_pen(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float) -> dict:
     plate_xy = np.array([0.27, 0.13])
     # The holder stands a little further out than the other tasks' goals: the arm turns the pen upright with
     # its gripper horizontal, which needs the wrist about 0.2 m from the base axis.
-    holder_xy = np.array([0.33, -0.12])
+    holder_xy = np.array([0.35, -0.12])
     if condition == "position":
         plate_xy = plate_xy + np.array([0.035, 0.035])  # 5 cm
     plate_xy = plate_xy + _jitter(rng, jitter_m)
@@ -202,12 +251,30 @@ def _slot_pen(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jit
     rgba = {"color": PINK, "task": RED}.get(condition, YELLOW)
     objects = (
         ObjectSpec("plate", "plate", _PLATE, _at(plate_xy, 0.0), rgba=BLUE, free=False),
-        ObjectSpec("pen", "capsule", dims, _at(pen_xy, _PLATE["height"] + dims["radius"] + 0.001),
-                   yaw_rad=pen_yaw, rgba=rgba, density_kg_m3=900.0),
-        ObjectSpec("holder", "holder", _HOLDER, _at(holder_xy, 0.0), yaw_rad=float(rng.uniform(-0.2, 0.2)),
-                   rgba=(0.3, 0.3, 0.35, 1.0), free=False),
+        ObjectSpec(
+            "pen",
+            "capsule",
+            dims,
+            _at(pen_xy, _PLATE["height"] + dims["radius"] + 0.001),
+            yaw_rad=pen_yaw,
+            rgba=rgba,
+            density_kg_m3=900.0,
+        ),
+        ObjectSpec(
+            "holder",
+            "holder",
+            _HOLDER,
+            _at(holder_xy, 0.0),
+            yaw_rad=float(rng.uniform(-0.2, 0.2)),
+            rgba=(0.3, 0.3, 0.35, 1.0),
+            free=False,
+        ),
     )
-    return {"objects": objects, "roles": {"pick": "pen", "goal": "holder"}, "instruction": INSTRUCTIONS["slot_pen"]}
+    return {
+        "objects": objects,
+        "roles": {"pick": "pen", "goal": "holder"},
+        "instruction": INSTRUCTIONS["slot_pen"],
+    }
 
 
 def _stack_tape(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float) -> dict:
@@ -221,13 +288,30 @@ def _stack_tape(condition: str, rng: np.random.Generator, jitter_m: float, yaw_j
     brown_dims = _WIDE_TAPE if condition == "task" else _TAPE
     brown_rgba = {"color": GREY_TAPE, "task": KRAFT}.get(condition, BROWN)
     objects = (
-        ObjectSpec("brown tape", "tape", brown_dims, _at(brown_xy, brown_dims["height"] / 2 + 0.001),
-                   yaw_rad=float(rng.uniform(-yaw_jitter, yaw_jitter)), rgba=brown_rgba, density_kg_m3=550.0),
-        ObjectSpec("grey tape", "tape", _TAPE, _at(grey_xy, _TAPE["height"] / 2 + 0.001),
-                   yaw_rad=float(rng.uniform(-yaw_jitter, yaw_jitter)), rgba=GREY_TAPE, density_kg_m3=550.0),
+        ObjectSpec(
+            "brown tape",
+            "tape",
+            brown_dims,
+            _at(brown_xy, brown_dims["height"] / 2 + 0.001),
+            yaw_rad=float(rng.uniform(-yaw_jitter, yaw_jitter)),
+            rgba=brown_rgba,
+            density_kg_m3=550.0,
+        ),
+        ObjectSpec(
+            "grey tape",
+            "tape",
+            _TAPE,
+            _at(grey_xy, _TAPE["height"] / 2 + 0.001),
+            yaw_rad=float(rng.uniform(-yaw_jitter, yaw_jitter)),
+            rgba=GREY_TAPE,
+            density_kg_m3=550.0,
+        ),
     )
-    return {"objects": objects, "roles": {"pick": "brown tape", "goal": "grey tape"},
-            "instruction": INSTRUCTIONS["stack_tape"]}
+    return {
+        "objects": objects,
+        "roles": {"pick": "brown tape", "goal": "grey tape"},
+        "instruction": INSTRUCTIONS["stack_tape"],
+    }
 
 
 _BUILDERS: dict[str, Callable[[str, np.random.Generator, float, float], dict]] = {
@@ -276,7 +360,10 @@ def build_scene_spec(
 def geometry_key(spec: SceneSpec) -> tuple:
     """What the compiled model depends on (shapes, sizes, colours), not where the objects stand."""
     return (
-        tuple((o.name, o.shape, tuple(sorted(o.dims.items())), o.rgba, o.free, o.density_kg_m3) for o in spec.objects),
+        tuple(
+            (o.name, o.shape, tuple(sorted(o.dims.items())), o.rgba, o.free, o.density_kg_m3)
+            for o in spec.objects
+        ),
         spec.table_rgba,
     )
 
@@ -297,7 +384,9 @@ def _ring_boxes(outer: float, inner: float, half_height: float, segments: int, z
     return boxes
 
 
-def _geom(name: str, kind: str, size: tuple, pos: tuple = (0.0, 0.0, 0.0), yaw: float = 0.0, extra: str = "") -> str:
+def _geom(
+    name: str, kind: str, size: tuple, pos: tuple = (0.0, 0.0, 0.0), yaw: float = 0.0, extra: str = ""
+) -> str:
     quat = "" if yaw == 0.0 else f' quat="{fmt(quat_from_matrix(rot_z(yaw)))}"'
     return f'<geom name="{name}" type="{kind}" size="{fmt(size)}" pos="{fmt(pos)}"{quat} {extra}/>'
 
@@ -313,11 +402,15 @@ def object_mjcf(obj: ObjectSpec) -> str:
     if obj.shape == "capsule":
         # Long axis along the body x; condim 4 so that a pinched capsule does not spin about the pinch axis.
         hl = d["half_length"]
-        geoms.append(f'<geom name="{b}_0" type="capsule" fromto="{fmt([-hl, 0, 0, hl, 0, 0])}" '
-                     f'size="{d["radius"]}" condim="4" friction="1 0.01 0.0001" {col}/>')
+        geoms.append(
+            f'<geom name="{b}_0" type="capsule" fromto="{fmt([-hl, 0, 0, hl, 0, 0])}" '
+            f'size="{d["radius"]}" condim="4" friction="1 0.01 0.0001" {col}/>'
+        )
         if obj.name == "carrot":
-            geoms.append(f'<geom name="{b}_leaf" type="capsule" fromto="{fmt([-hl - 0.004, 0, 0, -hl - 0.022, 0, 0.004])}" '
-                         f'size="0.004" rgba="0.2 0.6 0.15 1" contype="0" conaffinity="0" density="0"/>')
+            geoms.append(
+                f'<geom name="{b}_leaf" type="capsule" fromto="{fmt([-hl - 0.004, 0, 0, -hl - 0.022, 0, 0.004])}" '
+                f'size="0.004" rgba="0.2 0.6 0.15 1" contype="0" conaffinity="0" density="0"/>'
+            )
     elif obj.shape == "plate":
         h = d["height"] / 2
         geoms.append(_geom(f"{b}_0", "cylinder", (d["radius"], h), (0, 0, h), extra=col))
@@ -326,30 +419,54 @@ def object_mjcf(obj: ObjectSpec) -> str:
         geoms.append(_geom(f"{b}_0", "box", (d["half_x"], d["half_y"], h), (0, 0, h), extra=col))
     elif obj.shape == "pot":
         outer = d["inner_radius"] + d["wall"]
-        geoms.append(_geom(f"{b}_0", "cylinder", (outer, d["bottom"] / 2), (0, 0, d["bottom"] / 2), extra=col))
-        for k, (pos, yaw, size) in enumerate(_ring_boxes(outer, d["inner_radius"], d["height"] / 2, 16, d["height"] / 2)):
+        geoms.append(
+            _geom(f"{b}_0", "cylinder", (outer, d["bottom"] / 2), (0, 0, d["bottom"] / 2), extra=col)
+        )
+        for k, (pos, yaw, size) in enumerate(
+            _ring_boxes(outer, d["inner_radius"], d["height"] / 2, 16, d["height"] / 2)
+        ):
             geoms.append(_geom(f"{b}_w{k}", "box", size, pos, yaw, extra=col))
         for k, sign in enumerate((1.0, -1.0)):
-            geoms.append(_geom(f"{b}_h{k}", "box", (0.02, 0.012, 0.005), (sign * (outer + 0.012), 0, d["height"] - 0.012),
-                               extra=col))
+            geoms.append(
+                _geom(
+                    f"{b}_h{k}",
+                    "box",
+                    (0.02, 0.012, 0.005),
+                    (sign * (outer + 0.012), 0, d["height"] - 0.012),
+                    extra=col,
+                )
+            )
     elif obj.shape == "lid":
         t = d["thickness"] / 2
         hh = d["handle_height"] / 2
         geoms.append(_geom(f"{b}_0", "cylinder", (d["radius"], t), extra=col))
         # The handle's long side runs along the lid's y, so a pinch across its width (x) grips it.
-        geoms.append(_geom(f"{b}_handle", "box", (d["handle_width"] / 2, d["handle_length"] / 2, hh), (0, 0, t + hh),
-                           extra=col + ' friction="1.2 0.01 0.0001"'))
+        geoms.append(
+            _geom(
+                f"{b}_handle",
+                "box",
+                (d["handle_width"] / 2, d["handle_length"] / 2, hh),
+                (0, 0, t + hh),
+                extra=col + ' friction="1.2 0.01 0.0001"',
+            )
+        )
     elif obj.shape == "cup":
         geoms.append(_geom(f"{b}_0", "cylinder", (d["radius"], d["height"] / 2), extra=col))
     elif obj.shape == "holder":
         w, ih, hgt = d["wall"], d["inner_half"], d["height"]
-        geoms.append(_geom(f"{b}_0", "box", (ih + w, ih + w, d["bottom"] / 2), (0, 0, d["bottom"] / 2), extra=col))
+        geoms.append(
+            _geom(f"{b}_0", "box", (ih + w, ih + w, d["bottom"] / 2), (0, 0, d["bottom"] / 2), extra=col)
+        )
         for k, (dx, dy) in enumerate(((1, 0), (-1, 0), (0, 1), (0, -1))):
             size = (w / 2, ih + w, hgt / 2) if dx else (ih, w / 2, hgt / 2)
-            geoms.append(_geom(f"{b}_w{k}", "box", size, (dx * (ih + w / 2), dy * (ih + w / 2), hgt / 2), extra=col))
+            geoms.append(
+                _geom(f"{b}_w{k}", "box", size, (dx * (ih + w / 2), dy * (ih + w / 2), hgt / 2), extra=col)
+            )
     elif obj.shape == "tape":
         segs = int(d["segments"])
-        for k, (pos, yaw, size) in enumerate(_ring_boxes(d["outer_radius"], d["inner_radius"], d["height"] / 2, segs)):
+        for k, (pos, yaw, size) in enumerate(
+            _ring_boxes(d["outer_radius"], d["inner_radius"], d["height"] / 2, segs)
+        ):
             geoms.append(_geom(f"{b}_{k}", "box", size, pos, yaw, extra=col + ' friction="1 0.01 0.0001"'))
     else:
         raise ValueError(f"unknown shape '{obj.shape}' for object '{obj.name}'")
@@ -408,9 +525,14 @@ def _place_carrot_success(spec: SceneSpec, state: SceneState) -> EpisodeOutcome:
     if item.name in state.touching_gripper:
         return EpisodeOutcome(False, f"{item.name} still in the gripper ({dist:.3f} m from the pot's centre)")
     if dist > inner - 0.5 * item.dims["radius"] or p[2] > rim_z or p[2] < q[2]:
-        return EpisodeOutcome(False, f"{item.name} not in the pot: {dist:.3f} m from its centre, {p[2]:.3f} m high "
-                                     f"(rim {rim_z:.3f} m, inner radius {inner:.3f} m)")
-    return EpisodeOutcome(True, f"{item.name} in the pot, {dist:.3f} m from its centre, {rim_z - p[2]:.3f} m below the rim")
+        return EpisodeOutcome(
+            False,
+            f"{item.name} not in the pot: {dist:.3f} m from its centre, {p[2]:.3f} m high "
+            f"(rim {rim_z:.3f} m, inner radius {inner:.3f} m)",
+        )
+    return EpisodeOutcome(
+        True, f"{item.name} in the pot, {dist:.3f} m from its centre, {rim_z - p[2]:.3f} m below the rim"
+    )
 
 
 def _remove_lid_success(spec: SceneSpec, state: SceneState) -> EpisodeOutcome:
@@ -428,16 +550,21 @@ def _remove_lid_success(spec: SceneSpec, state: SceneState) -> EpisodeOutcome:
     if min(margin_x, margin_y) < 0.0:
         return EpisodeOutcome(False, f"lid {-min(margin_x, margin_y):.3f} m over the platter's edge")
     if abs(dz) > 0.015 or _tilt_rad(lid_pose) > 0.2:
-        return EpisodeOutcome(False, f"lid over the platter but not lying on it ({dz:+.3f} m, tilt "
-                                     f"{_tilt_rad(lid_pose):.2f} rad)")
+        return EpisodeOutcome(
+            False,
+            f"lid over the platter but not lying on it ({dz:+.3f} m, tilt {_tilt_rad(lid_pose):.2f} rad)",
+        )
     avoid = spec.roles.get("avoid")
     if avoid is not None:
         cup = spec.object(avoid)
         cup_pose = np.asarray(state.poses[avoid])
         moved = float(np.hypot(*(cup_pose[:2] - np.asarray(cup.position_m[:2]))))
         if _tilt_rad(cup_pose) > 0.3 or moved > 0.03:
-            return EpisodeOutcome(False, f"lid on the platter but the {avoid} was knocked ({moved:.3f} m, tilt "
-                                         f"{_tilt_rad(cup_pose):.2f} rad)")
+            return EpisodeOutcome(
+                False,
+                f"lid on the platter but the {avoid} was knocked ({moved:.3f} m, tilt "
+                f"{_tilt_rad(cup_pose):.2f} rad)",
+            )
     return EpisodeOutcome(True, f"lid on the platter, {min(margin_x, margin_y):.3f} m inside its edge")
 
 
@@ -457,9 +584,14 @@ def _slot_pen_success(spec: SceneSpec, state: SceneState) -> EpisodeOutcome:
     inside = bool(np.all(np.abs(local_low) < inner)) and bool(np.all(np.abs(local_mid) < inner + 0.02))
     # "Fully inserted": the lower end within 3 cm of the holder's floor.
     if not inside or depth < holder.dims["height"] - holder.dims["bottom"] - 0.03 or tilt > math.radians(35):
-        return EpisodeOutcome(False, f"pen not in the holder: tip {depth:.3f} m below its rim, tilt {math.degrees(tilt):.0f} deg, "
-                                     f"tip offset {np.abs(local_low).max():.3f} m (opening {inner:.3f} m)")
-    return EpisodeOutcome(True, f"pen in the holder, tip {depth:.3f} m below the rim, tilt {math.degrees(tilt):.0f} deg")
+        return EpisodeOutcome(
+            False,
+            f"pen not in the holder: tip {depth:.3f} m below its rim, tilt {math.degrees(tilt):.0f} deg, "
+            f"tip offset {np.abs(local_low).max():.3f} m (opening {inner:.3f} m)",
+        )
+    return EpisodeOutcome(
+        True, f"pen in the holder, tip {depth:.3f} m below the rim, tilt {math.degrees(tilt):.0f} deg"
+    )
 
 
 def _stack_tape_success(spec: SceneSpec, state: SceneState) -> EpisodeOutcome:
@@ -471,8 +603,11 @@ def _stack_tape_success(spec: SceneSpec, state: SceneState) -> EpisodeOutcome:
     if top.name in state.touching_gripper:
         return EpisodeOutcome(False, "brown tape still in the gripper")
     if offset > 0.6 * bottom.dims["outer_radius"] or abs(gap) > 0.01 or _tilt_rad(tp) > 0.25:
-        return EpisodeOutcome(False, f"brown tape not on the grey tape: {offset:.3f} m off centre, gap {gap:+.3f} m, "
-                                     f"tilt {_tilt_rad(tp):.2f} rad")
+        return EpisodeOutcome(
+            False,
+            f"brown tape not on the grey tape: {offset:.3f} m off centre, gap {gap:+.3f} m, "
+            f"tilt {_tilt_rad(tp):.2f} rad",
+        )
     if abs(bp[2] - bottom.dims["height"] / 2) > 0.01 or _tilt_rad(bp) > 0.25:
         return EpisodeOutcome(False, "the grey tape is no longer standing on the table")
     if speed > 0.03:
@@ -495,5 +630,17 @@ def judge(spec: SceneSpec, state: SceneState) -> EpisodeOutcome:
 
 def with_positions(spec: SceneSpec, positions: Mapping[str, tuple[float, float, float]]) -> SceneSpec:
     """A copy of `spec` with some objects moved (tests and tools)."""
-    objects = tuple(replace(o, position_m=tuple(positions[o.name])) if o.name in positions else o for o in spec.objects)
+    objects = tuple(
+        replace(
+            o,
+            position_m=(
+                float(positions[o.name][0]),
+                float(positions[o.name][1]),
+                float(positions[o.name][2]),
+            ),
+        )
+        if o.name in positions
+        else o
+        for o in spec.objects
+    )
     return replace(spec, objects=objects)

@@ -1,0 +1,1 @@
+"""Built-in perception models: object phrase + camera frame -> mask."""
