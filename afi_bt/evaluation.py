@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import os
 import sqlite3
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -153,6 +154,18 @@ def episode_keys(
     ]
 
 
+def _init_worker() -> None:
+    # One compute thread per worker process: the workers already fill the cores, and torch's own threads
+    # contending with them were measured to slow the scorer's FK fifteenfold.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+
+
 def _run_pending(
     pending: list[EpisodeKey], workers: int, run_root: str | None
 ) -> Iterator[tuple[EpisodeKey, dict[str, Any]]]:
@@ -162,7 +175,7 @@ def _run_pending(
             yield _worker(item)
         return
     # Spawned workers: no state inherited from the parent (MuJoCo contexts, torch threads) to go wrong.
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+    with multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
         yield from pool.imap_unordered(_worker, items)
 
 

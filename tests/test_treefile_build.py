@@ -8,6 +8,7 @@ from pathlib import Path
 
 import py_trees
 import pytest
+import tree_doubles as doubles
 import yaml
 from py_trees.common import Status
 
@@ -21,8 +22,6 @@ from afi_bt.treefile import (
     shipped_trees,
     validate_files,
 )
-
-import tree_doubles as doubles
 
 GOOD = Path(__file__).parent / "trees" / "good"
 

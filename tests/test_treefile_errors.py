@@ -7,10 +7,9 @@ from pathlib import Path
 
 import py_trees
 import pytest
+import tree_doubles as doubles
 
 from afi_bt.treefile import TreeError, TreeFileError, load_tree, validate_files, validate_main
-
-import tree_doubles as doubles
 
 BAD = Path(__file__).parent / "trees" / "bad"
 GOOD = Path(__file__).parent / "trees" / "good"

@@ -6,10 +6,9 @@ from pathlib import Path
 
 import py_trees
 import pytest
+import tree_doubles as doubles
 
 from afi_bt.treefile import TreeFileError, apply_overrides, build_tree, load_tree
-
-import tree_doubles as doubles
 
 TREE = Path(__file__).parent / "trees" / "good" / "overrides.yaml"
 

@@ -29,6 +29,8 @@ class UpdateSAFParams:
         bounds_max_m: upper corner of the workspace box in the base frame.
         smoothing_sigma_vox: Gaussian smoothing of the fused field, in voxels.
         depth_stride: back-project every n-th pixel of the scene (the target mask is always used in full).
+        self_phrases: what perception calls the robot itself; those pixels are left out of the scene cloud,
+            so the arm is not an obstacle to itself.
     """
 
     perception: str = plugin_ref("perception", "perception")
@@ -40,6 +42,7 @@ class UpdateSAFParams:
     bounds_max_m: tuple[float, float, float] = (0.7, 0.45, 0.5)
     smoothing_sigma_vox: float = 2.0
     depth_stride: int = 2
+    self_phrases: tuple[str, ...] = ("robot",)
 
     def __post_init__(self) -> None:
         if self.rate_hz <= 0:
@@ -112,7 +115,10 @@ class UpdateSAF(AFIBehaviour):
         depth = frame.depth_m
         K, pose = frame.intrinsics, frame.camera_to_base
         target_points = backproject_depth(depth, K, pose, mask=target_mask)
-        scene_points = backproject_depth(depth, K, pose, stride=self.params.depth_stride)
+        not_self = np.ones(depth.shape, bool)
+        for phrase in self.params.self_phrases:
+            not_self &= ~perception.segment(frame, phrase)
+        scene_points = backproject_depth(depth, K, pose, mask=not_self, stride=self.params.depth_stride)
         avoid = {
             phrase: backproject_depth(depth, K, pose, mask=perception.segment(frame, phrase))
             for phrase in stage.avoid

@@ -149,28 +149,51 @@ def evaluate_policy(
 
 
 def plot_eef_paths(cells: Sequence[EvalCell], path: str, title: str = "") -> None:
-    """Top-down (x, y) EEF paths of each cell's rollouts, with the target's start (o) and end (x) positions."""
+    """Per cell: top-down EEF paths (top) and EEF distance to the object over time (bottom).
+
+    The first cell is taken as the reference (in distribution): its mean object position is drawn in every
+    panel as the "training position", and the bottom row shows the distance to it dashed, so a policy that
+    heads for where the object used to be shows up as a falling dashed curve above a flat solid one.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(cells), figsize=(5 * len(cells), 4.5), squeeze=False)
-    for ax, cell in zip(axes[0], cells, strict=True):
+    starts = [r.target_path_m[0] for r in cells[0].rollouts if len(r.target_path_m)] if cells else []
+    reference = np.mean(starts, axis=0) if starts else None
+    fig, axes = plt.subplots(2, len(cells), figsize=(5 * len(cells), 8), squeeze=False)
+    for col, cell in enumerate(cells):
+        top, bottom = axes[0, col], axes[1, col]
         for r in cell.rollouts:
             colour = "tab:green" if r.success else "tab:red"
-            ax.plot(r.eef_path_m[:, 0], r.eef_path_m[:, 1], color=colour, alpha=0.6, lw=1)
+            top.plot(r.eef_path_m[:, 0], r.eef_path_m[:, 1], color=colour, alpha=0.5, lw=1)
             if len(r.target_path_m):
-                ax.plot(*r.target_path_m[0, :2], "o", color="k", ms=4)
-        ax.set_title(f"{cell.task} / {cell.condition}: {cell.successes}/{cell.trials}")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(alpha=0.3)
+                top.plot(*r.target_path_m[0, :2], "o", color="k", ms=4)
+                n = min(len(r.target_path_m), len(r.eef_path_m))
+                ticks = np.arange(n)
+                bottom.plot(
+                    ticks, np.linalg.norm(r.eef_path_m[:n] - r.target_path_m[:n], axis=1), color=colour, lw=1
+                )
+            if reference is not None and col > 0:
+                bottom.plot(
+                    np.linalg.norm(r.eef_path_m - reference, axis=1), color=colour, lw=1, ls="--", alpha=0.6
+                )
+        if reference is not None:
+            top.plot(*reference[:2], "x", color="tab:blue", ms=10, mew=2, label="training position")
+            top.legend(loc="best", fontsize=8)
+        top.set_title(f"{cell.task} / {cell.condition}: {cell.successes}/{cell.trials}")
+        top.set_xlabel("x (m)")
+        top.set_ylabel("y (m)")
+        top.set_aspect("equal", adjustable="datalim")
+        top.grid(alpha=0.3)
+        bottom.set_xlabel("tick")
+        bottom.set_ylabel("EEF to object (solid) / to training position (dashed), m")
+        bottom.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
