@@ -90,6 +90,10 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seed", type=int, default=0, help="first seed; trial i uses seed + i")
     evaluate.add_argument("--set", dest="overrides", action="append", default=[], metavar="PATH=VALUE")
     evaluate.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    evaluate.add_argument("--backend", choices=["local", "ray"], default="local")
+    evaluate.add_argument(
+        "--ray-address", default=None, help="a Ray cluster (default with ray: a local instance)"
+    )
     evaluate.add_argument(
         "--out", type=Path, default=Path("runs/eval"), help="result store (resumes from it)"
     )
@@ -288,7 +292,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     cells = evaluate(
         args.trees, args.tasks or None, args.conditions or None, args.trials, args.seed, args.overrides, args.out,
-        workers=args.workers, progress=not args.json, keep_runs=args.keep_runs,
+        workers=args.workers, progress=not args.json, keep_runs=args.keep_runs, backend=args.backend,
+        address=args.ray_address,
     )  # fmt: skip
     if args.json:
         print(json.dumps([cell.as_dict() for cell in cells], indent=2))

@@ -166,10 +166,49 @@ def _init_worker() -> None:
         pass
 
 
+def _run_on_ray(
+    items: list[tuple[EpisodeKey, str | None]], workers: int, address: str | None
+) -> Iterator[tuple[EpisodeKey, dict[str, Any]]]:
+    """Episodes as Ray tasks (one CPU each) on the cluster at `address`, or on a local instance of `workers` CPUs.
+
+    Results come back to this process as they finish, so the store stays the single writer and a killed
+    evaluation resumes exactly as a local one does.
+    """
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=max(workers, 1), include_dashboard=False, log_to_driver=False)
+    remote = ray.remote(num_cpus=1)(_ray_task)
+    try:
+        waiting = [remote.remote(item) for item in items]
+        while waiting:
+            ready, waiting = ray.wait(waiting, num_returns=1)
+            yield ray.get(ready[0])
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _ray_task(item: tuple[EpisodeKey, str | None]) -> tuple[EpisodeKey, dict[str, Any]]:
+    _init_worker()
+    return _worker(item)
+
+
 def _run_pending(
-    pending: list[EpisodeKey], workers: int, run_root: str | None
+    pending: list[EpisodeKey],
+    workers: int,
+    run_root: str | None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> Iterator[tuple[EpisodeKey, dict[str, Any]]]:
     items = [(key, run_root) for key in pending]
+    if backend == "ray":
+        yield from _run_on_ray(items, workers, address)
+        return
     if workers <= 1:
         for item in items:
             yield _worker(item)
@@ -190,10 +229,18 @@ def evaluate(
     workers: int = 1,
     progress: bool = True,
     keep_runs: bool = False,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[Cell]:
-    """Run every episode not yet in `out`/results.sqlite and return the cells (stored episodes included)."""
+    """Run every episode not yet in `out`/results.sqlite and return the cells (stored episodes included).
+
+    backend "local" runs `workers` processes on this machine; "ray" sends each episode to a Ray cluster
+    (`address`, or a local instance of `workers` CPUs when None).
+    """
     if trials < 1:
         raise ValueError(f"--trials must be at least 1, got {trials}")
+    if backend not in ("local", "ray"):
+        raise ValueError(f"--backend must be local or ray, got {backend!r}")
     keys = episode_keys(trees, tasks or TASKS, conditions or CONDITIONS, trials, first_seed, overrides)
     out = out or Path("runs") / "eval"
     store = ResultStore(out / "results.sqlite")
@@ -206,7 +253,7 @@ def evaluate(
 
             bar = tqdm(total=len(keys), initial=len(keys) - len(pending), desc="episodes", unit="ep")
         run_root = str(out / "runs") if keep_runs else None
-        for key, result in _run_pending(pending, workers, run_root):
+        for key, result in _run_pending(pending, workers, run_root, backend, address):
             store.add(key, result)
             if bar is not None:
                 bar.update(1)

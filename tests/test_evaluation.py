@@ -65,3 +65,12 @@ def test_killed_evaluation_resumes_and_counts_every_episode_once(tmp_path: Path)
     assert finished.returncode == 0, finished.stderr
     rows = _rows(db)
     assert [r[3] for r in rows] == list(range(trials))  # each seed once, none twice, none missing
+
+
+def test_ray_backend_on_a_local_instance_uses_the_same_store(tmp_path: Path):
+    pytest.importorskip("ray")
+    kwargs = dict(overrides=SHORT, out=tmp_path, progress=False)
+    local = evaluate(["expert"], ["place_carrot"], ["id"], 2, **kwargs)  # type: ignore[arg-type]
+    cells = evaluate(["expert"], ["place_carrot"], ["id"], 3, backend="ray", workers=1, **kwargs)  # type: ignore[arg-type]
+    assert cells[0].trials == 3 and local[0].trials == 2
+    assert [r[3] for r in _rows(tmp_path / "results.sqlite")] == [0, 1, 2]
