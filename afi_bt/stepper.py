@@ -57,9 +57,10 @@ def step_interactively(
     seed: int | None,
     overrides: Sequence[str],
     read_line: Callable[[str], str] = input,
-    out: TextIO = sys.stdout,
+    out: TextIO | None = None,
 ) -> int:
-    """Tick `tree` under keyboard control. Returns the exit code."""
+    """Tick `tree` under keyboard control (output to `out`, default stdout). Returns the exit code."""
+    out = out or sys.stdout
     from afi_bt.episodes import DEFAULT_MAX_STEPS, episode_spec, load_definition
     from afi_bt.runner import EpisodeRun
     from afi_bt.treefile import build_tree
@@ -128,8 +129,9 @@ def _print_tick(run: Any, out: TextIO) -> None:
     print(py_trees.display.unicode_tree(run.root, show_status=True), file=out)
 
 
-def replay(run_dir: Path, out: TextIO = sys.stdout, read_line: Callable[[str], str] | None = None) -> int:
+def replay(run_dir: Path, out: TextIO | None = None, read_line: Callable[[str], str] | None = None) -> int:
     """Print a recorded run tick by tick (each tick's visited leaves with status and feedback, and its events)."""
+    out = out or sys.stdout
     from afi_bt.report import read_ticks
 
     for tick in read_ticks(run_dir):
