@@ -14,7 +14,13 @@ def test_stepping_shows_the_tree_blackboard_and_field():
     commands = iter(["", "t 4", "tree", "bb", "saf", "q"])
     out = io.StringIO()
     code = step_interactively(
-        "afi", "place_carrot", "id", 0, ["plugins.vla.type=sim_expert"], read_line=lambda _: next(commands), out=out
+        "afi",
+        "place_carrot",
+        "id",
+        0,
+        ["plugins.vla.type=sim_expert"],
+        read_line=lambda _: next(commands),
+        out=out,
     )
     text = out.getvalue()
     assert code == 0
