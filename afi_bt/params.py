@@ -50,6 +50,14 @@ def closest_first(word: str, choices: typing.Iterable[str]) -> list[str]:
 
 
 def _type_name(tp: Any) -> str:
+    """A readable type: `float`, `float | None`, `one of 'a', 'b'`, `tuple[str, ...]`."""
+    origin = typing.get_origin(tp)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        return " | ".join("None" if a is type(None) else _type_name(a) for a in typing.get_args(tp))
+    if origin is not None:
+        return str(tp).replace("typing.", "")
     return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
 
 
