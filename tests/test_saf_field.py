@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from afi_bt.plugins.subfields.obstacle_avoidance import ObstacleAvoidance
 from afi_bt.plugins.subfields.target_guidance import TargetGuidance
-
 from afi_bt.saf.field import AffordanceField, build_saf, fuse_subfields, resample
 from afi_bt.saf.grid import VoxelGrid
 from afi_bt.saf.scene import scene_from_depth

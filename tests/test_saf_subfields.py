@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from afi_bt.params import ParameterError
 from afi_bt.plugins import builtin
 from afi_bt.plugins.subfields.avoid_region import AvoidRegion, AvoidRegionConfig
 from afi_bt.plugins.subfields.obstacle_avoidance import ObstacleAvoidance, ObstacleAvoidanceConfig
 from afi_bt.plugins.subfields.target_guidance import TargetGuidance, TargetGuidanceConfig
-
-from afi_bt.params import ParameterError
 from afi_bt.registry import PluginRegistry
 from afi_bt.saf.field import build_saf
 from afi_bt.saf.grid import VoxelGrid

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+
+from afi_bt import default_registry
+from afi_bt.interfaces import PerceptionModel
 from afi_bt.plugins.perception.sim_segmentation import (
     SimSegmentation,
     SimSegmentationConfig,
     normalise_phrase,
 )
-
-from afi_bt import default_registry
-from afi_bt.interfaces import PerceptionModel
 from afi_bt.types import CameraFrame
 
 

@@ -5,15 +5,15 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+
+from afi_bt.interfaces import RobotDriver, VLABackbone
+from afi_bt.kinematics.piper_description import PIPER_JOINT_LIMITS_RAD, dh_tcp_position
 from afi_bt.robots.sim_piper.bench import evaluate_expert, run_expert_episode
 from afi_bt.robots.sim_piper.config_sim_piper import SimPiperConfig
 from afi_bt.robots.sim_piper.expert import SimExpert, tcp_pose
 from afi_bt.robots.sim_piper.model import matrix_from_quat
 from afi_bt.robots.sim_piper.sim_piper import SimPiper
 from afi_bt.robots.sim_piper.tasks import CONDITIONS, TASKS
-
-from afi_bt.interfaces import RobotDriver, VLABackbone
-from afi_bt.kinematics.piper_description import PIPER_JOINT_LIMITS_RAD, dh_tcp_position
 from afi_bt.types import EpisodeSpec
 
 

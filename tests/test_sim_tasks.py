@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
+
 from afi_bt.robots.sim_piper.model import quat_from_matrix, rot_y
 from afi_bt.robots.sim_piper.sim_piper import SimPiper
 from afi_bt.robots.sim_piper.tasks import CONDITIONS, TASKS, SceneState, build_scene_spec, judge
-
 from afi_bt.types import EpisodeSpec
 
 UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0])

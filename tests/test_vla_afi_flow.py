@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+
+from afi_bt.interfaces import VLABackbone
 from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import (
     DEFAULT_CHECKPOINT_DIR,
     AfiFlowConfig,
@@ -29,8 +31,6 @@ from afi_bt.plugins.vla.demos import (
     load_demonstrations,
     save_episode,
 )
-
-from afi_bt.interfaces import VLABackbone
 from afi_bt.types import CameraFrame, Observation
 
 TINY = dict(

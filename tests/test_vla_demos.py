@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from afi_bt.plugins.vla.demos import FORMAT, EpisodeRecord, save_episode, to_lerobot_dataset
 
 

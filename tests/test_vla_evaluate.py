@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from afi_bt.plugins.vla.evaluate import evaluate_policy, rollout
 
+from afi_bt.plugins.vla.evaluate import evaluate_policy, rollout
 from afi_bt.types import EpisodeOutcome, EpisodeSpec, Observation
 
 

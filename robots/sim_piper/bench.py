@@ -8,11 +8,11 @@ import time
 from collections.abc import Iterable, Sequence
 
 import numpy as np
+
 from afi_bt.robots.sim_piper.config_sim_piper import SimPiperConfig
 from afi_bt.robots.sim_piper.expert import ExpertConfig, SimExpert
 from afi_bt.robots.sim_piper.sim_piper import SimPiper
 from afi_bt.robots.sim_piper.tasks import CONDITIONS, TASKS
-
 from afi_bt.types import EpisodeOutcome, EpisodeSpec
 
 

@@ -6,8 +6,6 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from afi_bt.robots.sim_piper.model import matrix_from_quat, rot_z
-from afi_bt.robots.sim_piper.tasks import SceneSpec
 
 from afi_bt.kinematics.piper_description import (
     FLANGE_TO_TCP_M,
@@ -16,6 +14,8 @@ from afi_bt.kinematics.piper_description import (
     PIPER_JOINT_LIMITS_RAD,
     dh_link_transform,
 )
+from afi_bt.robots.sim_piper.model import matrix_from_quat, rot_z
+from afi_bt.robots.sim_piper.tasks import SceneSpec
 from afi_bt.types import ACTION_DIM, FloatArray, Observation
 
 # -- kinematics (numpy, from the same DH table as the model) -------------------------------------------------

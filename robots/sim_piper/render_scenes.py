@@ -7,11 +7,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from PIL import Image, ImageDraw
+
 from afi_bt.robots.sim_piper.config_sim_piper import SimPiperConfig
 from afi_bt.robots.sim_piper.sim_piper import SimPiper
 from afi_bt.robots.sim_piper.tasks import CONDITIONS, TASKS
-from PIL import Image, ImageDraw
-
 from afi_bt.types import EpisodeSpec
 
 DEFAULT_OUT = Path(__file__).resolve().parents[2] / "docs" / "images"

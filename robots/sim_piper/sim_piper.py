@@ -10,6 +10,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+
+from afi_bt.kinematics.piper_description import GRIPPER_MAX_OPENING_M, PIPER_HOME_RAD, PIPER_JOINT_LIMITS_RAD  # noqa: E402
 from afi_bt.robots.sim_piper.cameras import CameraRig, CameraSetup  # noqa: E402
 from afi_bt.robots.sim_piper.config_sim_piper import SimPiperConfig  # noqa: E402
 from afi_bt.robots.sim_piper.model import (  # noqa: E402
@@ -31,8 +33,6 @@ from afi_bt.robots.sim_piper.tasks import (  # noqa: E402
     judge,
     scene_objects_mjcf,
 )
-
-from afi_bt.kinematics.piper_description import GRIPPER_MAX_OPENING_M, PIPER_HOME_RAD, PIPER_JOINT_LIMITS_RAD  # noqa: E402
 from afi_bt.types import EpisodeOutcome, EpisodeSpec, FloatArray, Observation  # noqa: E402
 
 #: Object ids in segmentation images: the table and the robot come first, then the task's objects.

@@ -7,6 +7,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+
 from afi_bt.robots.sim_piper.model import (
     WORLD_CONAFFINITY,
     WORLD_CONTYPE,
@@ -15,7 +16,6 @@ from afi_bt.robots.sim_piper.model import (
     quat_from_matrix,
     rot_z,
 )
-
 from afi_bt.types import EpisodeOutcome, FloatArray
 
 TASKS = ("place_carrot", "remove_lid", "slot_pen", "stack_tape")

@@ -141,14 +141,16 @@ class AfiFlowPolicyConfig:
         num_inference_steps: Euler steps from noise to actions; 0 = the checkpoint's own (10).
         n_action_steps: steps of each chunk a closed-loop caller should execute before re-querying; 0 = the
             checkpoint's own.
-        num_threads: torch intra-op threads; 0 = leave torch's setting alone.
+        num_threads: torch intra-op threads (process-wide); 0 = leave torch's setting alone. One thread is
+            the default because this model is small: one K=8 query took 22 ms with 1 thread and 950 ms with 2
+            on the shared 2-core machine (OpenMP threads spin when another process holds a core).
     """
 
     checkpoint_path: str = ""
     device: str = "cpu"
     num_inference_steps: int = 0
     n_action_steps: int = 0
-    num_threads: int = 0
+    num_threads: int = 1
 
     def __post_init__(self) -> None:
         if self.num_inference_steps < 0:

@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import AfiFlowConfig
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from torch import Tensor, nn
 from torch.nn import functional as F
+
+from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import AfiFlowConfig
 
 CONFIG_NAME = "config.json"
 WEIGHTS_NAME = "model.safetensors"

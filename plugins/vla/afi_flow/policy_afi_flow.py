@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+
 from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import DEFAULT_CHECKPOINT_DIR, AfiFlowPolicyConfig
 from afi_bt.plugins.vla.afi_flow.modeling_afi_flow import (
     AfiFlowModel,
@@ -12,7 +13,6 @@ from afi_bt.plugins.vla.afi_flow.modeling_afi_flow import (
     pack_token_ids,
 )
 from afi_bt.plugins.vla.demos import resize_rgb
-
 from afi_bt.types import FloatArray, Observation
 
 
@@ -88,3 +88,39 @@ class AfiFlowPolicy:
             noise_t = torch.from_numpy(noise).to(self.device, torch.float32)
             chunks = self.model.sample(cond.expand(num_samples, -1), noise_t, self.num_inference_steps)
         return chunks.cpu().numpy().astype(np.float64)
+
+
+def benchmark_sample_chunks(
+    policy: AfiFlowPolicy, num_samples: int = 8, repeats: int = 50, image_hw: tuple[int, int] = (96, 128)
+) -> dict[str, float]:
+    """Median and 90th-percentile wall time of one `sample_chunks` call on a random observation, in ms."""
+    import time
+
+    from afi_bt.types import CameraFrame
+
+    rng = np.random.default_rng(0)
+    cameras = {
+        name: CameraFrame(rng.integers(0, 255, (*image_hw, 3), dtype=np.uint8), None, np.eye(3), np.eye(4))
+        for name in policy.model_config.camera_names
+    }
+    obs = Observation(0.0, np.array([0.0, 1.2, -1.2, 0.0, 0.9, 0.0]), 0.07, cameras, "Stack the brown tape.")
+    times = []
+    for i in range(repeats + 5):
+        start = time.perf_counter()
+        policy.sample_chunks(obs, num_samples, 1.5, rng)
+        if i >= 5:
+            times.append((time.perf_counter() - start) * 1e3)
+    return {
+        "num_samples": float(num_samples),
+        "median_ms": float(np.median(times)),
+        "p90_ms": float(np.percentile(times, 90)),
+        "threads": float(torch.get_num_threads()),
+    }
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    torch.set_num_threads(int(sys.argv[1]) if len(sys.argv) > 1 else 2)
+    print(json.dumps(benchmark_sample_chunks(AfiFlowPolicy())))

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import torch
+
 from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import AfiFlowConfig
 from afi_bt.plugins.vla.afi_flow.modeling_afi_flow import (
     AfiFlowModel,
