@@ -163,6 +163,7 @@ class _LiveTicks:
     def __init__(self, stream: Any) -> None:
         self.stream = stream
         self._last_branch: str | None = None
+        self._last_safety: list[str] = []
 
     def header(self, definition: Any, episode: Any, run_dir: Path) -> None:
         print(
@@ -183,8 +184,11 @@ class _LiveTicks:
                 f"[{record.step:4d} {record.time_s:6.1f}s] ** {event['kind']}: {event['message']}",
                 file=self.stream,
             )
+        # A policy that keeps pushing a joint into its limit would repeat the same note every tick.
         for note in record.safety:
-            print(f"[{record.step:4d} {record.time_s:6.1f}s] safety: {note}", file=self.stream)
+            if note not in self._last_safety:
+                print(f"[{record.step:4d} {record.time_s:6.1f}s] safety: {note}", file=self.stream)
+        self._last_safety = record.safety
 
 
 # -- plugins, validate, decompose -------------------------------------------------------------------------------

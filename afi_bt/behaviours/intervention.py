@@ -351,9 +351,17 @@ class ScoreParams:
 
     Attributes:
         kinematics: the kinematics plugin instance whose FK turns chunks into EEF trajectories.
+        clamp_within_rad: joint targets at most this far beyond a limit are clamped to it before scoring
+            (the safety filter clamps them the same way on the arm, so the clamped path is the one scored);
+            farther out, the chunk is rejected. 0 rejects every out-of-limit chunk.
     """
 
     kinematics: str = plugin_ref("kinematics", "kinematics")
+    clamp_within_rad: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.clamp_within_rad < 0:
+            raise ValueError(f"clamp_within_rad must be >= 0, got {self.clamp_within_rad}")
 
 
 class Score(AFIBehaviour):
@@ -373,9 +381,12 @@ class Score(AFIBehaviour):
             self.say("need candidates and a SAF to score")
             return Status.FAILURE
         kinematics = self.context.plugin(self.params.kinematics, "kinematics")
-        result = score_candidates(
-            probe.chunks, kinematics.forward_positions, field, kinematics.joint_limits_rad
-        )
+        limits = np.asarray(kinematics.joint_limits_rad, dtype=float)
+        chunks = probe.chunks.copy()
+        joints, near = chunks[..., :6], self.params.clamp_within_rad
+        inside = (joints >= limits[:, 0] - near) & (joints <= limits[:, 1] + near)
+        joints[...] = np.where(inside, np.clip(joints, limits[:, 0], limits[:, 1]), joints)
+        result = score_candidates(chunks, kinematics.forward_positions, field, limits)
         self.bb.scores = result
         total = int(np.prod(result.costs.shape))
         if result.best_index is None:
@@ -383,14 +394,14 @@ class Score(AFIBehaviour):
             return Status.FAILURE
         i, k = result.best_index
         self.bb.winner = Winner(
-            i, k, float(result.best_cost), probe.chunks[i, k], probe.waypoint_joints_rad[i], probe.sources[k]
+            i, k, float(result.best_cost), chunks[i, k], probe.waypoint_joints_rad[i], probe.sources[k]
         )
         self.say(
             f"winner: waypoint {i + 1}, sample {k + 1} ({probe.sources[k]}), cost {result.best_cost:.2f} "
             f"of {total - len(result.rejected)} valid ({len(result.rejected)} rejected)"
         )
         # The probed EEF trajectories go into the log once per intervention, for the report's candidate picture.
-        trajectories = np.asarray(kinematics.forward_positions(probe.chunks[..., :6]))
+        trajectories = np.asarray(kinematics.forward_positions(chunks[..., :6]))
         self.context.emit(
             self.name, "winner", self.feedback_message, waypoint=i, sample=k, cost=float(result.best_cost),
             trajectories_m=np.round(trajectories, 4).tolist(), costs=np.round(result.costs, 4).tolist(),
