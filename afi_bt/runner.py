@@ -13,7 +13,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from afi_bt.behaviours.base import NAMESPACE
+from afi_bt.behaviours.base import NAMESPACE, AFIBehaviour
 from afi_bt.context import AgentContext
 from afi_bt.interfaces import RobotDriver
 from afi_bt.safety import SafetyFilter
@@ -159,6 +159,9 @@ class EpisodeRun:
         for instance_id, plugin in self.context.plugins.items():
             if self.context.plugin_kinds.get(instance_id) == "vla":
                 plugin.reset()
+        for node in self.root.iterate():
+            if isinstance(node, AFIBehaviour):
+                node.reset_episode()
         hold = np.append(
             np.asarray(observation.joint_positions_rad, dtype=float), observation.gripper_opening_m
         )

@@ -191,3 +191,19 @@ def test_a_whole_intervention_runs_through_the_runner_and_is_reported(tmp_path):
     assert result.interventions == 1
     figures = write_report(tmp_path)
     assert {f.name for f in figures} == {"saf_cost.png", "candidates.png"}
+
+
+def test_a_tree_reused_for_a_second_episode_starts_afresh():
+    from afi_bt.behaviours.state import StageTracker
+    from afi_bt.testing.doubles import DoubleDecomposer
+
+    robot = DoubleRobot()
+    ctx = AgentContext(
+        plugins={"vla": DoubleVLA(), "robot": robot, "decomposer": DoubleDecomposer()},
+        plugin_kinds={"vla": "vla", "robot": "robot", "decomposer": "decomposer"},
+    )
+    root = py_trees.composites.Sequence("Root", memory=False)
+    root.add_children([StageTracker("Stages", context=ctx), ExecuteVLA("Drive", context=ctx)])
+    for seed in (0, 1):
+        result = run_episode(root, ctx, robot, EpisodeSpec(seed=seed), max_steps=5)
+        assert result.steps == 5 and not result.interrupted

@@ -68,6 +68,9 @@ class AFIBehaviour(py_trees.behaviour.Behaviour):
         key = remap.get(port, cls.DEFAULT_KEYS.get(port, port))
         return key if key.startswith("/") else NAMESPACE + key
 
+    def reset_episode(self) -> None:
+        """Forget what the behaviour learnt during the last episode (the runner calls it before each one)."""
+
     def read(self, port: str, default: Any = None) -> Any:
         """The value on `port`, or `default` when nothing was written there yet."""
         try:

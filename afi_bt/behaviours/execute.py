@@ -50,6 +50,10 @@ class ExecuteVLA(AFIBehaviour):
         self._queue: deque[np.ndarray] = deque()
         self._queries = 0
 
+    def reset_episode(self) -> None:
+        self._queue.clear()
+        self._queries = 0
+
     def update(self) -> Status:
         observation: Observation | None = self.read("observation")
         if observation is None:

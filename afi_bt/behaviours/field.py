@@ -81,6 +81,9 @@ class UpdateSAF(AFIBehaviour):
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
         p: UpdateSAFParams = self.params
         self.grid = VoxelGrid(np.array(p.bounds_min_m), np.array(p.bounds_max_m), p.resolution)
+        self.reset_episode()
+
+    def reset_episode(self) -> None:
         self._last_build_s: float | None = None
         self._last_stage: Stage | None = None
 

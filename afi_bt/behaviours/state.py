@@ -103,6 +103,9 @@ class StageTracker(AFIBehaviour):
 
     def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self.reset_episode()
+
+    def reset_episode(self) -> None:
         self._instruction: str | None = None
         self._holding = False
         self._pending = 0
@@ -195,6 +198,9 @@ class EpisodeEnd(AFIBehaviour):
 
     def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self.reset_episode()
+
+    def reset_episode(self) -> None:
         self._done_since_s: float | None = None
 
     def update(self) -> Status:
