@@ -174,8 +174,8 @@ class _LiveTicks:
 
     def __call__(self, record: Any, root: Any) -> None:
         running = [name for name, (status, _) in record.nodes.items() if status == "RUNNING"]
-        branch = running[-1] if running else "-"
-        if branch != self._last_branch:
+        branch = running[-1] if running else ""
+        if branch and branch != self._last_branch:
             feedback = record.nodes.get(branch, ["", ""])[1]
             print(f"[{record.step:4d} {record.time_s:6.1f}s] {branch}: {feedback}", file=self.stream)
             self._last_branch = branch

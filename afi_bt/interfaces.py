@@ -91,10 +91,20 @@ class KinematicsModel(Protocol):
         """Tool-centre-point positions (..., 3) in m, in the base frame, for joints (..., 6) in rad."""
         ...
 
+    def forward_poses(self, joint_positions_rad: FloatArray) -> FloatArray:
+        """Tool-centre-point poses (..., 4, 4) in the base frame; column 2 of the rotation is the tool axis."""
+        ...
+
     def inverse_position(
-        self, target_position_m: FloatArray, seed_joint_positions_rad: FloatArray
+        self,
+        target_position_m: FloatArray,
+        seed_joint_positions_rad: FloatArray,
+        target_orientation: FloatArray | None = None,
     ) -> tuple[FloatArray, bool, float]:
         """Solve for joints (6,) that put the tool-centre point at `target_position_m` (3,), within limits.
+
+        `target_orientation`, if given, is the (3,) direction the tool axis should point in (e.g. (0, 0, -1)
+        for a top-down grasp); the solution must then match it within the solver's angular tolerance.
 
         Returns:
             (joints_rad, reached, error_m): `reached` is False when no in-limit solution lands within the

@@ -120,8 +120,8 @@ class EpisodeRun:
     `run_episode` drives it in a loop; `afi step` drives it from the keyboard. `finish()` always stops the arm
     and closes the log, so call it in a `finally`.
 
-    The episode ends when the robot's success predicate has held for `success_hold_steps` ticks, when the
-    tree's root stops running (SUCCESS or FAILURE), or after `max_steps` ticks.
+    The episode ends when the robot's success predicate has held for `success_hold_steps` ticks, when a
+    behaviour writes `/afi/episode_over` (EpisodeEnd does), or after `max_steps` ticks.
     """
 
     def __init__(
@@ -213,10 +213,12 @@ class EpisodeRun:
 
     @property
     def over(self) -> bool:
+        # The root finishing a tick is no reason to stop (trees are ticked afresh every control step, and a
+        # finished intervention returns SUCCESS); a behaviour ends the episode by writing `episode_over`.
         return (
             self.steps >= self.max_steps
             or self.held >= self.success_hold_steps
-            or self.root.status in (Status.SUCCESS, Status.FAILURE)
+            or bool(py_trees.blackboard.Blackboard.storage.get(NAMESPACE + "episode_over"))
         )
 
     def finish(self, interrupted_by: BaseException | None = None) -> EpisodeResult:
@@ -227,8 +229,8 @@ class EpisodeRun:
             if self.safety is not None:
                 self.safety.close()
             self.root.stop(Status.INVALID)
-            if self.root.status in (Status.SUCCESS, Status.FAILURE):
-                self.reason = f"tree ended with {self.root.status.name}; {self.reason}"
+            if py_trees.blackboard.Blackboard.storage.get(NAMESPACE + "episode_over"):
+                self.reason = f"the tree ended the episode; {self.reason}"
             if interrupted_by is not None:
                 kind = "interrupted (Ctrl-C)" if isinstance(interrupted_by, KeyboardInterrupt) else (
                     f"aborted by {type(interrupted_by).__name__}: {interrupted_by}"

@@ -101,12 +101,12 @@ def test_stage_tracker_advances_on_grasp_then_release():
     # Closing on an object: the command is closed but the fingers stay 2 cm apart for the confirm ticks.
     put("last_action", np.append(PIPER_HOME_RAD, 0.0))
     put("observation", observation(gripper=0.02))
-    for _ in range(3):
+    for _ in range(5):
         tick(tracker)
     assert get("stage_index") == 1 and get("stage").target == "goal"
     put("last_action", np.append(PIPER_HOME_RAD, 0.07))
     put("observation", observation(gripper=0.06))
-    for _ in range(3):
+    for _ in range(5):
         tick(tracker)
     assert get("stage_index") == 2 and get("stage") is None
 

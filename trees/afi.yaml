@@ -15,7 +15,6 @@ tree:
       - selector:
           name: Act
           children:
-            - behaviour: EpisodeEnd
             - subtree: intervene
             - behaviour: ExecuteVLA
               params: {vla: vla, n_action_steps: 8}

@@ -12,10 +12,10 @@ tree:
     memory: true
     children:
       - behaviour: TrapMonitor
-        params: {window_s: 1.5, eps_stuck_m: 0.01, eps_far_m: 0.08, max_interventions: 3}
+        params: {window_s: 1.5, eps_stuck_m: 0.03, eps_far_m: 0.08, max_interventions: 3}
       - behaviour: Rollback
       - behaviour: SampleWaypoints
-        params: {count: 10, radius_m: 0.12}
+        params: {count: 10, radius_m: 0.15}
       - behaviour: ProbeVLA
         # The paper probes pi0 at noise 1.5; the small default policy then proposes out-of-limit wrist targets
         # in 59% of its chunks even in distribution (measured), so it is probed at its training noise.

@@ -20,6 +20,5 @@ tree:
       - selector:
           name: Act
           children:
-            - behaviour: EpisodeEnd
             - behaviour: ExecuteVLA
               params: {vla: vla, n_action_steps: 8}

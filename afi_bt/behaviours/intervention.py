@@ -13,6 +13,7 @@ from afi_bt.afi.waypoints import sample_waypoints
 from afi_bt.behaviours.base import AFIBehaviour
 from afi_bt.context import plugin_ref, plugin_refs
 from afi_bt.history import EEFHistory
+from afi_bt.kinematics.piper_description import GRIPPER_MAX_OPENING_M
 from afi_bt.motion import joint_distance_rad, step_toward
 from afi_bt.types import FloatArray, Observation
 
@@ -43,9 +44,10 @@ class _Mover(AFIBehaviour):
         self._move_ticks = 0
 
     def _move(self, target_rad: FloatArray) -> Status:
-        """One tick of a move to `target_rad`, keeping the gripper as last commanded.
+        """One tick of a move to `target_rad`; SUCCESS when arrived, RUNNING on the way, FAILURE on timeout.
 
-        SUCCESS when arrived, RUNNING on the way, FAILURE on timeout.
+        The gripper opens while the stage still waits for a grasp (a grasp closed on the wrong spot must let go
+        before the arm is moved to try elsewhere) and otherwise keeps its last command (holding stays holding).
         """
         observation: Observation = self.bb.observation
         current = np.asarray(observation.joint_positions_rad, dtype=float)
@@ -56,6 +58,9 @@ class _Mover(AFIBehaviour):
             return Status.FAILURE
         last = self.read("last_action")
         gripper = float(last[6]) if last is not None else float(observation.gripper_opening_m)
+        stage = self.read("stage")
+        if stage is not None and stage.done_when == "grasped":
+            gripper = GRIPPER_MAX_OPENING_M
         step = self.params.max_joint_speed_rad_s * self.context.control_period_s
         last_joints = np.asarray(last[:6], dtype=float) if last is not None else current
         # Step from the last command, not the measurement, so the move does not stall under tracking lag.
@@ -97,6 +102,7 @@ class Rollback(_Mover):
         "saf": "AffordanceField",
         "observation": "latest Observation",
         "last_action": "(7,) last action sent",
+        "stage": "the current Stage (the gripper opens while a grasp is still to be made)",
     }
     WRITES = {
         "rollback": "RollbackTarget",
@@ -157,6 +163,9 @@ class SampleWaypointsParams:
         min_separation_m: waypoints closer than this to a better one are skipped, so they do not collapse.
         num_candidates: random points of the neighbourhood evaluated on the field.
         z_min_m: no waypoint below this height (clear of the table).
+        keep_tool_axis: solve each waypoint with the tool pointing as it does now, so the policy is probed from
+            the kind of wrist pose it was trained on (position-only IK may twist the wrist into poses it never
+            saw).
     """
 
     kinematics: str = plugin_ref("kinematics", "kinematics")
@@ -165,6 +174,7 @@ class SampleWaypointsParams:
     min_separation_m: float = 0.025
     num_candidates: int = 2000
     z_min_m: float = 0.05
+    keep_tool_axis: bool = True
 
     def __post_init__(self) -> None:
         if self.count < 1:
@@ -203,9 +213,10 @@ class SampleWaypoints(AFIBehaviour):
         )  # fmt: skip
         kinematics = self.context.plugin(p.kinematics, "kinematics")
         seed = np.asarray(observation.joint_positions_rad, dtype=float)
+        axis = np.asarray(kinematics.forward_poses(seed))[:3, 2] if p.keep_tool_axis else None
         keep, joints, unreachable = [], [], 0
         for i, position in enumerate(sampled.positions_m):
-            solution, reached, _error_m = kinematics.inverse_position(position, seed)
+            solution, reached, _error_m = kinematics.inverse_position(position, seed, axis)
             if reached:
                 keep.append(i)
                 joints.append(solution)
@@ -280,6 +291,7 @@ class ProbeVLA(_Mover):
         "waypoints": "WaypointPlan",
         "observation": "latest Observation",
         "last_action": "(7,) last action",
+        "stage": "the current Stage (the gripper opens while a grasp is still to be made)",
     }
     WRITES = {"candidates": "ProbeSet", "action": "(7,) the action for this tick"}
 
@@ -441,6 +453,7 @@ class Commit(_Mover):
         "winner": "Winner",
         "observation": "latest Observation",
         "last_action": "(7,) last action",
+        "stage": "the current Stage (the gripper opens while a grasp is still to be made)",
         "eef_history": "EEFHistory (cleared when the commit ends)",
     }
     WRITES = {"action": "(7,) the action for this tick"}

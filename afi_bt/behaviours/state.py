@@ -77,8 +77,8 @@ class StageTrackerParams:
     decomposer: str = plugin_ref("decomposer", "decomposer")
     closed_command_m: float = 0.01
     open_command_m: float = 0.03
-    holding_min_opening_m: float = 0.004
-    confirm_ticks: int = 3
+    holding_min_opening_m: float = 0.006
+    confirm_ticks: int = 5
 
     def __post_init__(self) -> None:
         if not 0 <= self.closed_command_m < self.open_command_m:
@@ -185,8 +185,8 @@ class EpisodeEndParams:
 class EpisodeEnd(AFIBehaviour):
     """End the episode once every stage is done and the arm had time to settle.
 
-    SUCCESS when the episode should end (the runner then asks the robot for the verdict); FAILURE otherwise,
-    so a selector moves on to acting.
+    SUCCESS when the episode should end (it sets `episode_over`, the runner then asks the robot for the
+    verdict); FAILURE otherwise, so a selector moves on to acting.
     """
 
     Params = EpisodeEndParams
@@ -195,6 +195,7 @@ class EpisodeEnd(AFIBehaviour):
         "stage_index": "index of the current stage",
         "observation": "latest Observation",
     }
+    WRITES = {"episode_over": "True once the episode should end (the runner stops after this tick)"}
 
     def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
@@ -217,4 +218,5 @@ class EpisodeEnd(AFIBehaviour):
             self.say(f"all stages done, settling {waited:.1f}/{self.params.settle_s:.1f} s")
             return Status.FAILURE
         self.say(f"all {len(stages)} stages done and settled: episode over")
+        self.bb.episode_over = True
         return Status.SUCCESS

@@ -162,8 +162,18 @@ class DoubleKinematics:
         flat = q.reshape(-1, 6)
         return np.array([dh_tcp_position(row) for row in flat]).reshape(*q.shape[:-1], 3)
 
+    def forward_poses(self, joint_positions_rad: FloatArray) -> FloatArray:
+        from afi_bt.kinematics.piper_description import FLANGE_TO_TCP_M, dh_flange_pose
+
+        pose = dh_flange_pose(np.asarray(joint_positions_rad, dtype=float))
+        pose[:3, 3] += FLANGE_TO_TCP_M * pose[:3, 2]
+        return pose
+
     def inverse_position(
-        self, target_position_m: FloatArray, seed_joint_positions_rad: FloatArray
+        self,
+        target_position_m: FloatArray,
+        seed_joint_positions_rad: FloatArray,
+        target_orientation: FloatArray | None = None,
     ) -> tuple[FloatArray, bool, float]:
         error = float(np.linalg.norm(self.forward_positions(seed_joint_positions_rad) - target_position_m))
         return np.asarray(seed_joint_positions_rad, dtype=float), error < 1e-3, error

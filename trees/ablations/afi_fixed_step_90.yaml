@@ -14,7 +14,6 @@ tree:
       - selector:
           name: Act
           children:
-            - behaviour: EpisodeEnd
             - sequence:
                 name: Intervene
                 memory: true
