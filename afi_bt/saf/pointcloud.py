@@ -22,7 +22,8 @@ def voxel_downsample(points_m: FloatArray, voxel_size_m: float) -> NDArray[np.fl
         raise ValueError(f"voxel_size_m must be > 0 m, got {voxel_size_m}")
     if len(p) == 0:
         return np.zeros((0, 3), dtype=np.float32)
-    keys = np.floor((p - p.min(axis=0)) / voxel_size_m).astype(np.int64)
+    # open3d anchors its voxel grid half a voxel below the cloud's minimum; so do we, to give the same cubes.
+    keys = np.floor((p - (p.min(axis=0) - 0.5 * voxel_size_m)) / voxel_size_m).astype(np.int64)
     _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
     sums = np.zeros((len(counts), 3))
