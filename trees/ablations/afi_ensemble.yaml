@@ -7,7 +7,7 @@ include:
   sense: ../afi_sense.yaml
 plugins:
   vla: {kind: vla, type: afi_flow}
-  vla_b: {kind: vla, type: afi_flow, params: {checkpoint_path: second}}
+  vla_b: {kind: vla, type: afi_flow, params: {checkpoint_path: afi_flow_seed1}}
 episode: {robot: robot, max_steps: 300, task: place_carrot, condition: position}
 tree:
   sequence:

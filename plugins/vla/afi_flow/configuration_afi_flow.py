@@ -13,6 +13,16 @@ from afi_bt.types import ACTION_DIM, NUM_ARM_JOINTS
 #: The checkpoint shipped with the package (trained by `train_afi_flow`; see its README.md).
 DEFAULT_CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints" / "afi_flow_default"
 
+
+def resolve_checkpoint(path_or_name: str) -> Path:
+    """A checkpoint directory: `path_or_name` itself, else the shipped checkpoint of that name, else the default."""
+    if not path_or_name:
+        return DEFAULT_CHECKPOINT_DIR
+    path = Path(path_or_name).expanduser()
+    shipped = DEFAULT_CHECKPOINT_DIR.parent / path_or_name
+    return path if path.exists() or not shipped.exists() else shipped
+
+
 #: The value of the `"type"` key in config.json (as LeRobot names its policies there).
 POLICY_TYPE = "afi_flow"
 
@@ -136,7 +146,8 @@ class AfiFlowPolicyConfig:
     """Parameters of the `afi_flow` VLA plugin.
 
     Attributes:
-        checkpoint_path: directory with config.json and model.safetensors; empty = the shipped default.
+        checkpoint_path: directory with config.json and model.safetensors, or the name of a checkpoint shipped
+            in plugins/vla/checkpoints ("afi_flow_default", "afi_flow_seed1"); empty = the shipped default.
         device: torch device to run on ("cpu", "cuda", "cuda:1").
         num_inference_steps: Euler steps from noise to actions; 0 = the checkpoint's own (10).
         n_action_steps: steps of each chunk a closed-loop caller should execute before re-querying; 0 = the

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import DEFAULT_CHECKPOINT_DIR, AfiFlowPolicyConfig
+from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import AfiFlowPolicyConfig, resolve_checkpoint
 from afi_bt.plugins.vla.afi_flow.modeling_afi_flow import (
     AfiFlowModel,
     from_pretrained,
@@ -30,7 +30,7 @@ class AfiFlowPolicy:
             torch.set_num_threads(self.config.num_threads)
         if model is None:
             model = from_pretrained(
-                self.config.checkpoint_path or DEFAULT_CHECKPOINT_DIR, device=self.config.device
+                resolve_checkpoint(self.config.checkpoint_path), device=self.config.device
             )
         self.model = model.eval()
         self.model_config = model.config
