@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import py_trees
-import pytest
 from py_trees.common import Status
 
 from afi_bt.behaviours import BEHAVIOURS
@@ -30,14 +29,6 @@ from afi_bt.saf.field import AffordanceField
 from afi_bt.saf.grid import VoxelGrid
 from afi_bt.testing.doubles import DoubleDecomposer, DoubleRobot, DoubleVLA, DoubleVLAConfig
 from afi_bt.types import EpisodeSpec, Observation
-
-
-@pytest.fixture(autouse=True)
-def clean_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
-
 
 KIN = PiperKinematics()
 

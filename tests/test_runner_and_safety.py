@@ -26,14 +26,6 @@ from afi_bt.safety import SafetyFilter
 from afi_bt.testing.doubles import DoubleRobot, DoubleRobotConfig, DoubleVLA, DoubleVLAConfig
 from afi_bt.types import EpisodeSpec
 
-
-@pytest.fixture(autouse=True)
-def clean_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
-
-
 # -- safety filter ------------------------------------------------------------------------------------------------
 
 

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import io
 
-import py_trees
-
 from afi_bt.stepper import step_interactively
 
 
 def test_stepping_shows_the_tree_blackboard_and_field():
-    py_trees.blackboard.Blackboard.clear()
     commands = iter(["", "t 4", "tree", "bb", "saf", "q"])
     out = io.StringIO()
     code = step_interactively(

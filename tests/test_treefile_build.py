@@ -26,13 +26,6 @@ from afi_bt.treefile import (
 GOOD = Path(__file__).parent / "trees" / "good"
 
 
-@pytest.fixture(autouse=True)
-def _clear_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
-
-
 @pytest.fixture(scope="module")
 def registry():
     return doubles.treefile_registry()

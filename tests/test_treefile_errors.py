@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-import py_trees
 import pytest
 import tree_doubles as doubles
 
@@ -13,13 +12,6 @@ from afi_bt.treefile import TreeError, TreeFileError, load_tree, validate_files,
 
 BAD = Path(__file__).parent / "trees" / "bad"
 GOOD = Path(__file__).parent / "trees" / "good"
-
-
-@pytest.fixture(autouse=True)
-def _clear_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
 
 
 @pytest.fixture(scope="module")

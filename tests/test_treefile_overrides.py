@@ -4,20 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import py_trees
 import pytest
 import tree_doubles as doubles
 
 from afi_bt.treefile import TreeFileError, apply_overrides, build_tree, load_tree
 
 TREE = Path(__file__).parent / "trees" / "good" / "overrides.yaml"
-
-
-@pytest.fixture(autouse=True)
-def _clear_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
 
 
 @pytest.fixture(scope="module")
