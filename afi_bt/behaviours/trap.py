@@ -37,6 +37,9 @@ class TrapMonitorParams:
 class TrapMonitor(AFIBehaviour):
     """Detect a memory trap: stuck over the window while still far from the target.
 
+    The window only looks back to the start of the current stage: the stillness of a grasp must not count as
+    being stuck far from the place target that the stage change has just brought in.
+
     SUCCESS when a trap is detected (the intervention starts); FAILURE otherwise.
     """
 
@@ -45,8 +48,17 @@ class TrapMonitor(AFIBehaviour):
         "eef_history": "EEFHistory of recent EEF positions",
         "target_centroid_m": "(3,) stage target centroid from the SAF",
         "intervention_count": "interventions so far this episode",
+        "stage_index": "index of the current stage (the window restarts when it changes)",
     }
     WRITES = {"trap": "the last TrapCheck", "intervention_count": "interventions so far this episode"}
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self.reset_episode()
+
+    def reset_episode(self) -> None:
+        self._stage_index: int | None = None
+        self._stage_start_s = float("-inf")
 
     def update(self) -> Status:
         history: EEFHistory | None = self.read("eef_history")
@@ -58,9 +70,14 @@ class TrapMonitor(AFIBehaviour):
         if count >= self.params.max_interventions:
             self.say(f"{count} interventions already (max {self.params.max_interventions}): VLA left alone")
             return Status.FAILURE
+        times, positions = history.times_s, history.positions_m
+        stage_index = self.read("stage_index")
+        if stage_index != self._stage_index:
+            self._stage_index, self._stage_start_s = stage_index, float(times[-1])
+        in_stage = times >= self._stage_start_s
         p = self.params
         check = detect_memory_trap(
-            history.times_s, history.positions_m, target, p.window_s, p.eps_stuck_m, p.eps_far_m
+            times[in_stage], positions[in_stage], target, p.window_s, p.eps_stuck_m, p.eps_far_m
         )
         self.bb.trap = check
         if not check.trapped:
