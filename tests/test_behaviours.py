@@ -265,3 +265,21 @@ def test_episode_end_waits_for_all_stages_and_the_settling_time():
     assert tick(end) == Status.FAILURE and "settling" in end.feedback_message
     put("observation", observation(time_s=0.6))
     assert tick(end) == Status.SUCCESS
+
+
+def test_score_clamps_targets_just_past_a_limit_and_rejects_those_far_past():
+    goal = KIN.forward_positions(PIPER_HOME_RAD)
+    chunk = np.concatenate([np.repeat(PIPER_HOME_RAD[None], 5, 0), np.full((5, 1), 0.07)], axis=1)
+    near, far = chunk.copy(), chunk.copy()
+    near[:, 4] = 1.22 + 0.05  # J5 5 cm-rad past its limit: the safety filter would clamp it
+    far[:, 4] = 1.22 + 0.5
+    put(
+        "candidates",
+        ProbeSet(np.stack([near, far])[None], PIPER_HOME_RAD[None], np.zeros((1, 3)), ["vla"] * 2),
+    )
+    put("saf", bowl_field(goal))
+    score = Score("score", Score.Params(clamp_within_rad=0.1), context=context())
+    assert tick(score) == Status.SUCCESS
+    winner: Winner = get("winner")
+    assert winner.sample_index == 0 and winner.chunk[:, 4].max() == pytest.approx(1.22)
+    assert (0, 1) in get("scores").rejected
