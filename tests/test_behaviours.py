@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import py_trees
+import pytest
 from py_trees.common import Status
 
 from afi_bt.behaviours import BEHAVIOURS
