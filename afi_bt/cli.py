@@ -268,8 +268,6 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    import json as _json
-
     from afi_bt.report import write_report
 
     _require_run_dir(args.run_dir)
@@ -277,7 +275,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(path)
     result = args.run_dir / "result.json"
     if result.exists():
-        print(_json.dumps(_json.loads(result.read_text()), indent=2))
+        print(json.dumps(json.loads(result.read_text()), indent=2))
     return EXIT_OK
 
 

@@ -59,8 +59,7 @@ def run_tree_episode(
         built = build_tree(definition, rng=np.random.default_rng(episode.seed))
     else:
         built.context.rng = np.random.default_rng(episode.seed)
-    robot_id = definition.episode.get("robot") or _only_robot(definition)
-    robot = built.context.plugin(robot_id, "robot")
+    robot = built.context.plugin(robot_instance(definition), "robot")
     steps = max_steps or definition.episode.get("max_steps") or DEFAULT_MAX_STEPS
     if run_dir is not None:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -69,7 +68,10 @@ def run_tree_episode(
     return run_episode(built.root, built.context, robot, episode, steps, run_dir, on_tick=on_tick)
 
 
-def _only_robot(definition: Any) -> str:
+def robot_instance(definition: Any) -> str:
+    """The robot plugin instance a tree runs on: `episode.robot`, or its only robot instance."""
+    if definition.episode.get("robot"):
+        return str(definition.episode["robot"])
     robots = [i for i, p in definition.plugins.items() if p.kind == "robot"]
     if len(robots) != 1:
         raise ValueError(

@@ -44,6 +44,11 @@ class EEFHistory:
         start = (self._next - self._count) % self.capacity
         return (start + np.arange(self._count)) % self.capacity
 
+    def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(times_s, positions_m, joints_rad), oldest first, ordered once."""
+        order = self._order()
+        return self._times_s[order], self._positions_m[order], self._joints_rad[order]
+
     @property
     def times_s(self) -> FloatArray:
         return self._times_s[self._order()]

@@ -61,17 +61,14 @@ def step_interactively(
 ) -> int:
     """Tick `tree` under keyboard control (output to `out`, default stdout). Returns the exit code."""
     out = out or sys.stdout
-    from afi_bt.episodes import DEFAULT_MAX_STEPS, episode_spec, load_definition
+    from afi_bt.episodes import DEFAULT_MAX_STEPS, episode_spec, load_definition, robot_instance
     from afi_bt.runner import EpisodeRun
     from afi_bt.treefile import build_tree
 
     definition = load_definition(tree, overrides)
     episode = episode_spec(definition, task, condition, seed)
     built = build_tree(definition, rng=np.random.default_rng(episode.seed))
-    robot_id = definition.episode.get("robot") or next(
-        i for i, p in definition.plugins.items() if p.kind == "robot"
-    )
-    robot = built.context.plugin(robot_id, "robot")
+    robot = built.context.plugin(robot_instance(definition), "robot")
     max_steps = definition.episode.get("max_steps") or DEFAULT_MAX_STEPS
     # No watchdog: a person reading the screen between ticks is not a hung plugin (the arm holds meanwhile).
     run = EpisodeRun(built.root, built.context, robot, episode, max_steps, run_dir=None, watchdog_s=None)

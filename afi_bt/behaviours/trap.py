@@ -70,7 +70,7 @@ class TrapMonitor(AFIBehaviour):
         if count >= self.params.max_interventions:
             self.say(f"{count} interventions already (max {self.params.max_interventions}): VLA left alone")
             return Status.FAILURE
-        times, positions = history.times_s, history.positions_m
+        times, positions, _ = history.arrays()
         stage_index = self.read("stage_index")
         if stage_index != self._stage_index:
             self._stage_index, self._stage_start_s = stage_index, float(times[-1])

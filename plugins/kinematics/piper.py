@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
@@ -62,14 +63,4 @@ class PiperKinematicsConfig:
 
 def build_piper_kinematics(config: PiperKinematicsConfig) -> PiperKinematics:
     """The registry's factory: a `PiperKinematics` with the config's settings."""
-    return PiperKinematics(
-        backend=config.backend,
-        dtype=config.dtype,
-        ik_tolerance_m=config.ik_tolerance_m,
-        ik_axis_tolerance_rad=config.ik_axis_tolerance_rad,
-        ik_axis_weight_m=config.ik_axis_weight_m,
-        ik_max_iterations=config.ik_max_iterations,
-        ik_restarts=config.ik_restarts,
-        ik_restart_spread_rad=config.ik_restart_spread_rad,
-        seed=config.seed,
-    )
+    return PiperKinematics(**dataclasses.asdict(config))
