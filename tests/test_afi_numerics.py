@@ -73,6 +73,24 @@ def test_no_trap_before_the_window_is_filled_or_without_a_target() -> None:
         detect_memory_trap(times, positions, TARGET, 0.0, 0.01, 0.1)
 
 
+def test_joint_stillness_criterion_tells_wrist_work_from_a_trap() -> None:
+    far = np.array([0.1, 0.2, 0.2])
+    times, positions = history(0.5, far)
+    # The TCP is still from t = 0.5 s; the wrist (joint 6) turns 0.5 rad/s all along.
+    joints = np.zeros((len(times), 6))
+    joints[:, 5] = 0.5 * times
+    working = detect_memory_trap(times, positions, TARGET, 1.0, 0.01, 0.1, joints, eps_joint_rad=0.1)
+    assert not working.trapped and working.joint_motion_rad == pytest.approx(0.5)
+    assert "working in place" in working.reason
+    still = detect_memory_trap(times, positions, TARGET, 1.0, 0.01, 0.1, np.zeros_like(joints), 0.1)
+    assert still.trapped and still.joint_motion_rad == pytest.approx(0.0)
+    # Without eps_joint_rad the paper's position-only criterion holds (and still reports the joint motion).
+    paper = detect_memory_trap(times, positions, TARGET, 1.0, 0.01, 0.1, joints)
+    assert paper.trapped and paper.joint_motion_rad == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="joints_rad"):
+        detect_memory_trap(times, positions, TARGET, 1.0, 0.01, 0.1, None, eps_joint_rad=0.1)
+
+
 def x_ramp_field() -> AffordanceField:
     """Voxel centres at 0, 0.1, .. 1.0 m on each axis; the cost is x (exactly, for x in [0, 1])."""
     grid = VoxelGrid(np.full(3, -0.05), np.full(3, 1.05), 11)

@@ -130,6 +130,17 @@ def test_trap_monitor_fires_only_when_stuck_and_far():
     assert tick(monitor) == Status.FAILURE
 
 
+def test_trap_monitor_with_eps_joint_reads_turning_joints_as_work_not_a_trap():
+    # _history turns every joint 0.01 rad per sample: 0.1 rad over the 1 s window while the TCP stands still.
+    put("eef_history", _history([[0.3, 0.0, 0.2]] * 15))
+    put("target_centroid_m", np.array([0.3, 0.2, 0.05]))
+    working = TrapMonitor("trap", TrapMonitorParams(window_s=1.0, eps_joint_rad=0.05))
+    assert tick(working) == Status.FAILURE and "working in place" in working.feedback_message
+    assert get("trap").joint_motion_rad == pytest.approx(0.1)
+    lenient = TrapMonitor("trap", TrapMonitorParams(window_s=1.0, eps_joint_rad=0.5))
+    assert tick(lenient) == Status.SUCCESS
+
+
 def test_trap_monitor_respects_max_interventions():
     monitor = TrapMonitor("trap", TrapMonitorParams(window_s=1.0, max_interventions=1))
     put("eef_history", _history([[0.3, 0.0, 0.2]] * 15))

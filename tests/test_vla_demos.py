@@ -1,4 +1,4 @@
-"""Tests of the demonstration format's conversion to a LeRobotDataset v3."""
+"""Tests of demonstration recording (DART-style perturbation) and of the conversion to a LeRobotDataset v3."""
 
 from __future__ import annotations
 
@@ -8,7 +8,41 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from afi_bt.plugins.vla.demos import FORMAT, EpisodeRecord, save_episode, to_lerobot_dataset
+from afi_bt.plugins.vla.demos import (
+    FORMAT,
+    DemoRecordingConfig,
+    EpisodeRecord,
+    record_episode,
+    save_episode,
+    to_lerobot_dataset,
+)
+from afi_bt.testing.doubles import DoubleRobot, DoubleRobotConfig, DoubleVLA
+from afi_bt.types import EpisodeSpec
+
+
+def _record(perturbation_rad: float) -> tuple[EpisodeRecord, np.ndarray]:
+    robot = DoubleRobot(DoubleRobotConfig(succeed_after_steps=30))
+    config = DemoRecordingConfig(
+        camera_names=("front",),
+        image_size_px=16,
+        settle_steps=0,
+        perturbation_rad=perturbation_rad,
+        perturbed_fraction=1.0,
+    )
+    record = record_episode(robot, DoubleVLA(), EpisodeSpec(), config, np.random.default_rng(0))
+    sent = np.array([targets for targets, _ in robot.sent])
+    return record, sent
+
+
+def test_perturbed_recording_executes_noisy_targets_but_records_the_experts() -> None:
+    clean, clean_sent = _record(0.0)
+    assert clean.success and len(clean.action) == 30
+    np.testing.assert_array_equal(clean_sent, clean.action[:, :6])
+    noisy, noisy_sent = _record(0.05)
+    offset = noisy_sent - noisy.action[:, :6]
+    assert 0.01 < offset.std() < 0.1 and np.abs(offset).max() < 0.3
+    # The double expert holds where the arm is: each label is the measured state, never the noisy target.
+    np.testing.assert_allclose(noisy.action[:, :6], noisy.state[:, :6])
 
 
 @pytest.mark.slow

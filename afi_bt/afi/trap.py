@@ -1,4 +1,8 @@
-"""Memory-trap detection: the paper's dual criterion on the EEF history (stuck AND far from the target)."""
+"""Memory-trap detection: the paper's dual criterion on the EEF history (stuck AND far from the target).
+
+An optional third check asks the joints to be still as well: a policy that turns an object in the hand by the
+wrist (the pen upright in slot_pen) barely moves the TCP, but it is working, not trapped.
+"""
 
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ class TrapCheck:
         trapped: both criteria hold: the EEF moved less than eps_stuck over the window and is farther than
             eps_far from the target centroid.
         displacement_m: ||p_t - p_(t - window)||, m; NaN while the history does not cover the window.
+        joint_motion_rad: max_i |q_i,t - q_i,(t - window)|, rad; NaN without joints or a filled window.
         distance_m: ||p_t - c_target||, m; NaN without a target centroid or history.
         window_filled: the history reaches back at least `window_s` from its last sample.
         reason: one sentence for a behaviour's feedback message.
@@ -27,6 +32,7 @@ class TrapCheck:
     distance_m: float
     window_filled: bool
     reason: str
+    joint_motion_rad: float = float("nan")
 
 
 def detect_memory_trap(
@@ -36,6 +42,8 @@ def detect_memory_trap(
     window_s: float,
     eps_stuck_m: float,
     eps_far_m: float,
+    joints_rad: FloatArray | None = None,
+    eps_joint_rad: float | None = None,
 ) -> TrapCheck:
     """Check the dual criterion at the newest sample of an EEF history.
 
@@ -51,6 +59,8 @@ def detect_memory_trap(
         window_s: Delta t, s (> 0).
         eps_stuck_m: displacement threshold, m.
         eps_far_m: distance-to-target threshold, m.
+        joints_rad: (T, n) joint positions at the same samples; needed with `eps_joint_rad`.
+        eps_joint_rad: when given, also require every joint to have moved less than this over the window.
     """
     times = np.asarray(times_s, dtype=np.float64).reshape(-1)
     positions = np.asarray(positions_m, dtype=np.float64)
@@ -60,6 +70,11 @@ def detect_memory_trap(
         raise ValueError(f"window_s must be > 0 s, got {window_s}")
     if not (eps_stuck_m >= 0 and eps_far_m >= 0):
         raise ValueError(f"eps_stuck_m and eps_far_m must be >= 0 m, got {eps_stuck_m} and {eps_far_m}")
+    if eps_joint_rad is not None:
+        if joints_rad is None or len(joints_rad) != len(times):
+            raise ValueError("eps_joint_rad needs joints_rad with one row per sample of times_s")
+        if not eps_joint_rad > 0:
+            raise ValueError(f"eps_joint_rad must be > 0 rad, got {eps_joint_rad}")
     if len(times) > 1 and np.any(np.diff(times) < 0):
         raise ValueError("times_s must be non-decreasing (oldest sample first)")
     nan = float("nan")
@@ -82,9 +97,18 @@ def detect_memory_trap(
     if target_centroid_m is None:
         return TrapCheck(False, displacement, nan, True, f"{moved}; no target centroid, cannot judge a trap")
     far = f"{distance:.3f} m from the target"
+    joint_motion = nan
+    if joints_rad is not None and len(joints_rad) == len(times):
+        joints = np.asarray(joints_rad, dtype=np.float64)
+        joint_motion = float(np.abs(joints[-1] - joints[earlier]).max())
     if displacement >= eps_stuck_m:
         return TrapCheck(
-            False, displacement, distance, True, f"{moved} (>= eps_stuck {eps_stuck_m:.3f} m): moving"
+            False,
+            displacement,
+            distance,
+            True,
+            f"{moved} (>= eps_stuck {eps_stuck_m:.3f} m): moving",
+            joint_motion,
         )
     if distance <= eps_far_m:
         return TrapCheck(
@@ -93,6 +117,17 @@ def detect_memory_trap(
             distance,
             True,
             f"stuck ({moved}) but {far} (<= eps_far {eps_far_m:.3f} m): near the goal",
+            joint_motion,
+        )
+    if eps_joint_rad is not None and joint_motion >= eps_joint_rad:
+        return TrapCheck(
+            False,
+            displacement,
+            distance,
+            True,
+            f"TCP still ({moved}) but a joint turned {joint_motion:.3f} rad (>= eps_joint "
+            f"{eps_joint_rad:.3f} rad): working in place",
+            joint_motion,
         )
     return TrapCheck(
         True,
@@ -100,4 +135,5 @@ def detect_memory_trap(
         distance,
         True,
         f"stuck ({moved} < {eps_stuck_m:.3f} m) and {far} (> {eps_far_m:.3f} m): trap",
+        joint_motion,
     )

@@ -20,16 +20,22 @@ class TrapMonitorParams:
         eps_stuck_m: the EEF is stuck when it moved less than this over the window.
         eps_far_m: ... and it is trapped when it is stuck farther than this from the target centroid.
         max_interventions: interventions allowed per episode (then the VLA is left alone).
+        eps_joint_rad: when > 0, a trap also needs every joint to have moved less than this over the window
+            (wrist work in place, such as turning a held object, is not a trap); 0 = position only, as in the
+            paper.
     """
 
     window_s: float = 1.5
     eps_stuck_m: float = 0.01
     eps_far_m: float = 0.08
     max_interventions: int = 3
+    eps_joint_rad: float = 0.0
 
     def __post_init__(self) -> None:
         if self.window_s <= 0 or self.eps_stuck_m <= 0 or self.eps_far_m <= 0:
             raise ValueError("window_s, eps_stuck_m and eps_far_m must be positive")
+        if self.eps_joint_rad < 0:
+            raise ValueError(f"eps_joint_rad must be >= 0 (0 = off), got {self.eps_joint_rad}")
         if self.max_interventions < 0:
             raise ValueError(f"max_interventions must be >= 0, got {self.max_interventions}")
 
@@ -70,14 +76,21 @@ class TrapMonitor(AFIBehaviour):
         if count >= self.params.max_interventions:
             self.say(f"{count} interventions already (max {self.params.max_interventions}): VLA left alone")
             return Status.FAILURE
-        times, positions, _ = history.arrays()
+        times, positions, joints = history.arrays()
         stage_index = self.read("stage_index")
         if stage_index != self._stage_index:
             self._stage_index, self._stage_start_s = stage_index, float(times[-1])
         in_stage = times >= self._stage_start_s
         p = self.params
         check = detect_memory_trap(
-            times[in_stage], positions[in_stage], target, p.window_s, p.eps_stuck_m, p.eps_far_m
+            times[in_stage],
+            positions[in_stage],
+            target,
+            p.window_s,
+            p.eps_stuck_m,
+            p.eps_far_m,
+            joints_rad=joints[in_stage],
+            eps_joint_rad=p.eps_joint_rad or None,
         )
         self.bb.trap = check
         if not check.trapped:

@@ -83,6 +83,15 @@ class DemoRecordingConfig:
             (`Observation.extras["max_ticks"]`, else 200).
         expert_replan_steps: steps of each expert chunk to execute before querying the expert again.
         settle_steps: ticks still recorded after the outcome first reports success (the policy sees the end).
+        reset_jitter_m: the driver's reset jitter of object positions while recording (the evaluation scenes keep
+            the driver's own setting). Human resets of real demonstrations vary by a few cm, and a policy only
+            learns to look at the object where its position varies.
+        perturbation_rad: DART-style noise (Laskey et al. 2017): a slowly varying offset with this standard
+            deviation per joint is added to the joint targets that are *executed*, while the expert's clean
+            targets are what is recorded; the policy so sees states off the expert's path, labelled with the
+            way back. 0 = none.
+        perturbed_fraction: share of episodes recorded with the perturbation (the others are clean).
+        perturbation_ticks: time constant of the offset (an AR(1) process), control ticks.
     """
 
     tasks: tuple[str, ...] = TASKS
@@ -95,6 +104,10 @@ class DemoRecordingConfig:
     max_steps: int = 0
     expert_replan_steps: int = 1
     settle_steps: int = 5
+    reset_jitter_m: float = 0.01
+    perturbation_rad: float = 0.0
+    perturbed_fraction: float = 0.5
+    perturbation_ticks: float = 8.0
 
     def __post_init__(self) -> None:
         self.tasks = tuple(self.tasks)
@@ -107,6 +120,14 @@ class DemoRecordingConfig:
             raise ValueError(f"image_size_px must be >= 16, got {self.image_size_px}")
         if self.max_steps < 0 or self.expert_replan_steps < 1 or self.settle_steps < 0:
             raise ValueError("max_steps and settle_steps must be >= 0 and expert_replan_steps >= 1")
+        if (
+            self.perturbation_rad < 0
+            or not 0.0 <= self.perturbed_fraction <= 1.0
+            or self.perturbation_ticks < 1
+        ):
+            raise ValueError(
+                "perturbation_rad must be >= 0, perturbed_fraction in [0, 1] and perturbation_ticks >= 1"
+            )
 
     def key(self) -> dict[str, Any]:
         """What must match for a cached directory to be reused."""
@@ -117,6 +138,10 @@ class DemoRecordingConfig:
             "max_steps": self.max_steps,
             "expert_replan_steps": self.expert_replan_steps,
             "settle_steps": self.settle_steps,
+            "reset_jitter_m": self.reset_jitter_m,
+            "perturbation_rad": self.perturbation_rad,
+            "perturbed_fraction": self.perturbed_fraction,
+            "perturbation_ticks": self.perturbation_ticks,
         }
 
 
@@ -126,7 +151,12 @@ def record_episode(
     """Run the expert closed loop for one episode and keep every (observation, commanded action) pair.
 
     The episode ends `settle_steps` ticks after the driver first reports success, or after the step budget.
+    With `config.perturbation_rad` > 0 (drawn per episode with `perturbed_fraction`) the executed joint targets
+    carry a slowly varying offset; the recorded action is always the expert's own.
     """
+    perturb = config.perturbation_rad > 0 and rng.uniform() < config.perturbed_fraction
+    decay = float(np.exp(-1.0 / config.perturbation_ticks))
+    offset = np.zeros(6)
     obs = driver.reset(spec)
     expert.reset()
     max_steps = config.max_steps or int(obs.extras.get("max_ticks", 200))
@@ -153,7 +183,13 @@ def record_episode(
             images[name].append(resize_rgb(obs.cameras[name].rgb, size))
         states.append(observation_state(obs))
         actions.append(action)
-        driver.send_action(action[:6].astype(np.float64), float(action[6]))
+        executed = action[:6].astype(np.float64)
+        if perturb:
+            offset = decay * offset + np.sqrt(1.0 - decay**2) * config.perturbation_rad * rng.standard_normal(
+                6
+            )
+            executed = executed + offset
+        driver.send_action(executed, float(action[6]))
         driver.wait_for_next_tick()
         obs = driver.get_observation()
         step += 1

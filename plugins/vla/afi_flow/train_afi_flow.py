@@ -178,6 +178,24 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--batch-size", type=int, default=TrainConfig.batch_size)
     parser.add_argument("--learning-rate", type=float, default=TrainConfig.learning_rate)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--reset-jitter-m",
+        type=float,
+        default=DemoRecordingConfig.reset_jitter_m,
+        help="object position jitter of the recorded scenes, m",
+    )
+    parser.add_argument(
+        "--perturbation-rad",
+        type=float,
+        default=DemoRecordingConfig.perturbation_rad,
+        help="DART-style joint-target noise while recording (the clean expert targets are the labels), rad",
+    )
+    parser.add_argument(
+        "--perturbed-fraction",
+        type=float,
+        default=DemoRecordingConfig.perturbed_fraction,
+        help="share of demonstrations recorded with that noise",
+    )
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--chunk-length", type=int, default=AfiFlowConfig.chunk_length)
     parser.add_argument("--n-action-steps", type=int, default=AfiFlowConfig.n_action_steps)
@@ -206,6 +224,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         demos_per_task=args.demos_per_task,
         image_size_px=args.image_size,
         camera_names=model_config.camera_names,
+        reset_jitter_m=args.reset_jitter_m,
+        perturbation_rad=args.perturbation_rad,
+        perturbed_fraction=args.perturbed_fraction,
     )
     from afi_bt.registry import default_registry
 
@@ -228,7 +249,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     record_demonstrations(
         demos_dir,
         record_config,
-        lambda: registry.create("robot", "sim_piper", {"front_depth": False, "front_segmentation": False}),
+        lambda: registry.create(
+            "robot",
+            "sim_piper",
+            {
+                "front_depth": False,
+                "front_segmentation": False,
+                "reset_jitter_m": record_config.reset_jitter_m,
+            },
+        ),
         lambda: registry.create("vla", "sim_expert", {}),
         progress=progress,
     )
