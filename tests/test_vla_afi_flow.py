@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from safetensors.torch import load_file
 
 from afi_bt.interfaces import VLABackbone
 from afi_bt.plugins.vla.afi_flow.configuration_afi_flow import (
@@ -136,12 +137,23 @@ def test_sampling_is_reproducible_from_the_callers_rng(
 
 def test_checkpoint_round_trip(tmp_path: Path, tiny_trained: tuple[AfiFlowModel, list[float]]) -> None:
     model = tiny_trained[0]
-    save_pretrained(model, tmp_path)
-    assert json.loads((tmp_path / "config.json").read_text())["type"] == "afi_flow"
-    loaded = from_pretrained(tmp_path)
+    save_pretrained(model, tmp_path / "f32", storage_dtype=torch.float32)
+    assert json.loads((tmp_path / "f32" / "config.json").read_text())["type"] == "afi_flow"
+    loaded = from_pretrained(tmp_path / "f32")
     for key, value in model.state_dict().items():
         torch.testing.assert_close(loaded.state_dict()[key], value)
     assert loaded.action_std.abs().sum() > 0 and not torch.allclose(loaded.action_std, torch.ones(7))
+    # The default float16 storage: half the bytes, float32 statistics, weights back to within float16 rounding.
+    save_pretrained(model, tmp_path / "f16")
+    stored = load_file(str(tmp_path / "f16" / "model.safetensors"))
+    assert stored["action_mean"].dtype == torch.float32
+    assert {v.dtype for k, v in stored.items() if k.endswith(".weight")} == {torch.float16}
+    sizes = [(tmp_path / d / "model.safetensors").stat().st_size for d in ("f16", "f32")]
+    assert sizes[0] < 0.6 * sizes[1]
+    half = from_pretrained(tmp_path / "f16")
+    for key, value in model.state_dict().items():
+        assert half.state_dict()[key].dtype == value.dtype
+        torch.testing.assert_close(half.state_dict()[key], value, rtol=2e-3, atol=1e-4)
 
 
 def test_mismatched_checkpoint_raises_a_clear_error(tmp_path: Path) -> None:

@@ -256,12 +256,27 @@ def augment_images(images: Tensor, shift_px: int, brightness: float, generator: 
     return flat.reshape(b, c, ch, s, s)
 
 
-def save_pretrained(model: AfiFlowModel, directory: str | Path) -> Path:
-    """Write `config.json` and `model.safetensors` (no pickle) into `directory`; returns the directory."""
+# Kept in float32 whatever the storage dtype: the normalisation statistics (joint means need the precision).
+_FULL_PRECISION = ("state_mean", "state_std", "action_mean", "action_std")
+
+
+def save_pretrained(
+    model: AfiFlowModel, directory: str | Path, storage_dtype: torch.dtype = torch.float16
+) -> Path:
+    """Write `config.json` and `model.safetensors` (no pickle) into `directory`; returns the directory.
+
+    Weights are stored as `storage_dtype` (float16 halves the shipped file; `from_pretrained` loads them back into
+    the float32 model), the normalisation statistics always as float32.
+    """
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     model.config.save(out / CONFIG_NAME)
-    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    tensors = {
+        k: v.detach().cpu().to(torch.float32 if k in _FULL_PRECISION else storage_dtype).contiguous()
+        if v.is_floating_point()
+        else v.detach().cpu().contiguous()
+        for k, v in model.state_dict().items()
+    }
     save_file(tensors, str(out / WEIGHTS_NAME), metadata={"format": "pt", "type": model.config.type})
     return out
 
@@ -310,5 +325,6 @@ def from_pretrained(directory: str | Path, device: str = "cpu") -> AfiFlowModel:
             f"{weights_path} does not match the model {config_path} describes: {'; '.join(problems)}. "
             "Were config.json and model.safetensors written by the same training run?"
         )
+    # load_state_dict copies into the float32 parameters, so float16 storage comes back as float32.
     model.load_state_dict(tensors, strict=True)
     return model.to(device).eval()
