@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from afi_bt.kinematics.piper_description import PIPER_HOME_RAD
 from afi_bt.plugins.vla.demos import (
     FORMAT,
     DemoRecordingConfig,
@@ -86,3 +87,20 @@ def test_conversion_to_lerobot_dataset_reads_back(tmp_path: Path) -> None:
     assert tuple(frame["observation.images.wrist"].shape) == (3, 32, 32)
     with np.load(demos / entries[1]["file"]) as data:
         np.testing.assert_allclose(frame["action"].numpy(), data["action"][1], rtol=1e-6)
+
+
+def test_start_pose_jitter_moves_the_arm_off_home_before_recording() -> None:
+    robot = DoubleRobot(DoubleRobotConfig(succeed_after_steps=40))
+    config = DemoRecordingConfig(
+        camera_names=("front",),
+        image_size_px=16,
+        settle_steps=0,
+        start_pose_jitter_rad=0.2,
+        perturbed_fraction=1.0,
+        start_pose_ticks=5,
+    )
+    record = record_episode(robot, DoubleVLA(), EpisodeSpec(), config, np.random.default_rng(1))
+    first = record.state[0, :6] - PIPER_HOME_RAD
+    assert 0.02 < np.abs(first).max() <= 0.2
+    # The unrecorded ticks that drove it there are not in the episode.
+    assert len(robot.sent) == len(record.action) + 5

@@ -92,6 +92,9 @@ class DemoRecordingConfig:
             way back. 0 = none.
         perturbed_fraction: share of episodes recorded with the perturbation (the others are clean).
         perturbation_ticks: time constant of the offset (an AR(1) process), control ticks.
+        start_pose_jitter_rad: in perturbed episodes the arm is first driven (unrecorded) to a start pose this
+            far (uniform, per joint) from where the reset left it, as a teleoperator leaves the arm anywhere.
+        start_pose_ticks: control ticks given to reach that start pose.
     """
 
     tasks: tuple[str, ...] = TASKS
@@ -108,6 +111,8 @@ class DemoRecordingConfig:
     perturbation_rad: float = 0.0
     perturbed_fraction: float = 0.5
     perturbation_ticks: float = 8.0
+    start_pose_jitter_rad: float = 0.0
+    start_pose_ticks: int = 15
 
     def __post_init__(self) -> None:
         self.tasks = tuple(self.tasks)
@@ -128,6 +133,8 @@ class DemoRecordingConfig:
             raise ValueError(
                 "perturbation_rad must be >= 0, perturbed_fraction in [0, 1] and perturbation_ticks >= 1"
             )
+        if self.start_pose_jitter_rad < 0 or self.start_pose_ticks < 1:
+            raise ValueError("start_pose_jitter_rad must be >= 0 and start_pose_ticks >= 1")
 
     def key(self) -> dict[str, Any]:
         """What must match for a cached directory to be reused."""
@@ -142,6 +149,8 @@ class DemoRecordingConfig:
             "perturbation_rad": self.perturbation_rad,
             "perturbed_fraction": self.perturbed_fraction,
             "perturbation_ticks": self.perturbation_ticks,
+            "start_pose_jitter_rad": self.start_pose_jitter_rad,
+            "start_pose_ticks": self.start_pose_ticks,
         }
 
 
@@ -154,12 +163,23 @@ def record_episode(
     With `config.perturbation_rad` > 0 (drawn per episode with `perturbed_fraction`) the executed joint targets
     carry a slowly varying offset; the recorded action is always the expert's own.
     """
-    perturb = config.perturbation_rad > 0 and rng.uniform() < config.perturbed_fraction
+    perturbed = config.perturbation_rad > 0 or config.start_pose_jitter_rad > 0
+    perturb = perturbed and rng.uniform() < config.perturbed_fraction
     decay = float(np.exp(-1.0 / config.perturbation_ticks))
     offset = np.zeros(6)
     obs = driver.reset(spec)
     expert.reset()
     max_steps = config.max_steps or int(obs.extras.get("max_ticks", 200))
+    if perturb and config.start_pose_jitter_rad > 0:
+        j = config.start_pose_jitter_rad
+        start = obs.joint_positions_rad + rng.uniform(-j, j, size=6)
+        limits = np.asarray(driver.joint_limits_rad)
+        start = np.clip(start, limits[:, 0], limits[:, 1])
+        for _ in range(config.start_pose_ticks):
+            driver.send_action(start, float(obs.gripper_opening_m))
+            driver.wait_for_next_tick()
+        obs = driver.get_observation()
+        max_steps -= config.start_pose_ticks
     size = config.image_size_px
     images: dict[str, list[np.ndarray]] = {name: [] for name in config.camera_names}
     states: list[np.ndarray] = []
@@ -184,7 +204,7 @@ def record_episode(
         states.append(observation_state(obs))
         actions.append(action)
         executed = action[:6].astype(np.float64)
-        if perturb:
+        if perturb and config.perturbation_rad > 0:
             offset = decay * offset + np.sqrt(1.0 - decay**2) * config.perturbation_rad * rng.standard_normal(
                 6
             )

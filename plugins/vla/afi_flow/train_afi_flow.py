@@ -191,6 +191,12 @@ def _build_parser() -> argparse.ArgumentParser:
         help="DART-style joint-target noise while recording (the clean expert targets are the labels), rad",
     )
     parser.add_argument(
+        "--start-pose-jitter-rad",
+        type=float,
+        default=DemoRecordingConfig.start_pose_jitter_rad,
+        help="in perturbed demonstrations, start from a pose this far (per joint, uniform) from home, rad",
+    )
+    parser.add_argument(
         "--perturbed-fraction",
         type=float,
         default=DemoRecordingConfig.perturbed_fraction,
@@ -227,6 +233,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         reset_jitter_m=args.reset_jitter_m,
         perturbation_rad=args.perturbation_rad,
         perturbed_fraction=args.perturbed_fraction,
+        start_pose_jitter_rad=args.start_pose_jitter_rad,
     )
     from afi_bt.registry import default_registry
 
