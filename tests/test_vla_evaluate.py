@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from afi_bt.plugins.vla.evaluate import evaluate_policy, rollout
+from afi_bt.plugins.vla.evaluate import pick_position, drive_above_pick, evaluate_policy, rollout
 from afi_bt.types import EpisodeOutcome, EpisodeSpec, Observation
 
 
@@ -73,3 +73,18 @@ def test_evaluation_counts_failures_at_the_episode_length() -> None:
     assert (cell.trials, cell.successes) == (3, 0)
     assert all(r.steps == 50 for r in cell.rollouts)
     assert cell.as_json()["reasons"][0] == "joint 1 at 0.50 rad"
+
+
+def test_drive_above_pick_puts_the_tcp_over_the_object() -> None:
+    from afi_bt.robots.sim_piper.sim_piper import SimPiper
+
+    driver = SimPiper()
+    try:
+        obs = driver.reset(EpisodeSpec("place_carrot", "position", 3))
+        carrot = pick_position(obs.extras)
+        assert carrot is not None
+        obs = drive_above_pick(driver, obs, 0.08)
+        tcp = np.asarray(obs.extras["tcp_position_m"])
+        np.testing.assert_allclose(tcp, carrot + [0.0, 0.0, 0.08], atol=0.015)
+    finally:
+        driver.disconnect()

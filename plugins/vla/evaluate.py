@@ -45,13 +45,38 @@ def _tcp_position(obs: Any) -> FloatArray:
     )
 
 
-def _target_position(extras: dict[str, Any]) -> FloatArray | None:
+def pick_position(extras: dict[str, Any]) -> FloatArray | None:
     """The position of the object to pick, where a simulator publishes its scene and object poses in `extras`."""
     scene, poses = extras.get("scene"), extras.get("object_poses")
     roles = getattr(scene, "roles", None)
     if roles is None or poses is None or roles.get("pick") not in poses:
         return None
     return np.asarray(poses[roles["pick"]], dtype=float)[:3]
+
+
+def drive_above_pick(driver: Any, obs: Any, height_m: float, ticks: int = 20) -> Any:
+    """Move the arm (joint-interpolated over `ticks`) to a top-down pose `height_m` above the object to pick.
+
+    A probe of a policy's local competence: can it finish the task from near the object, where AFI's
+    waypoints bring it? It uses the simulator's privileged object poses and the expert's IK, so it only runs
+    on `sim_piper`. Returns the observation after the move.
+    """
+    from afi_bt.robots.sim_piper.expert import natural_yaw, reachable_pose, solve_ik, top_down
+
+    target = pick_position(obs.extras)
+    if target is None:
+        raise ValueError("drive_above_pick needs a simulator that publishes its scene and object poses")
+    above = target + np.array([0.0, 0.0, height_m])
+    start = np.asarray(obs.joint_positions_rad, dtype=float)
+    pose = reachable_pose(top_down(above, natural_yaw(above)), start)
+    goal, _ = solve_ik(pose, start)
+    for s in np.linspace(0.0, 1.0, ticks + 1)[1:]:
+        driver.send_action(start + s * (goal - start), float(obs.gripper_opening_m))
+        driver.wait_for_next_tick()
+    for _ in range(5):  # let the servos settle
+        driver.send_action(goal, float(obs.gripper_opening_m))
+        driver.wait_for_next_tick()
+    return driver.get_observation()
 
 
 def rollout(
@@ -62,19 +87,24 @@ def rollout(
     max_steps: int = 0,
     noise_std: float = 1.0,
     stop_on_success: bool = True,
+    start_above_pick_m: float = 0.0,
 ) -> Rollout:
     """Run `policy` on `driver` for one episode: sample one chunk, execute its first `n_action_steps`, repeat.
 
     The episode ends after `max_steps` ticks (0: the driver's episode length, `extras["max_ticks"]`), or as
     soon as the driver's outcome reports success when `stop_on_success`. The sampling noise comes from a
-    generator seeded by the episode seed.
+    generator seeded by the episode seed. With `start_above_pick_m` > 0 the arm is first put that high above
+    the object to pick (`drive_above_pick`; those ticks count against `max_steps`).
     """
     rng = np.random.default_rng([spec.seed, 1])
     obs = driver.reset(spec)
     policy.reset()
     max_steps = max_steps or int(obs.extras.get("max_ticks", 200))
+    if start_above_pick_m > 0:
+        obs = drive_above_pick(driver, obs, start_above_pick_m)
+        max_steps -= int(obs.extras.get("tick", 0))
     eef, target = [_tcp_position(obs)], []
-    t0 = _target_position(obs.extras)
+    t0 = pick_position(obs.extras)
     if t0 is not None:
         target.append(t0)
     steps = 0
@@ -87,7 +117,7 @@ def rollout(
             obs = driver.get_observation()
             steps += 1
             eef.append(_tcp_position(obs))
-            tp = _target_position(obs.extras)
+            tp = pick_position(obs.extras)
             if tp is not None:
                 target.append(tp)
             if stop_on_success:
@@ -139,10 +169,19 @@ def evaluate_policy(
     n_action_steps: int,
     max_steps: int = 0,
     noise_std: float = 1.0,
+    start_above_pick_m: float = 0.0,
 ) -> EvalCell:
     """Closed-loop rollouts of `policy` on `task` x `condition` for every seed; successes judged by the driver."""
     rollouts = [
-        rollout(driver, policy, EpisodeSpec(task, condition, int(s)), n_action_steps, max_steps, noise_std)
+        rollout(
+            driver,
+            policy,
+            EpisodeSpec(task, condition, int(s)),
+            n_action_steps,
+            max_steps,
+            noise_std,
+            start_above_pick_m=start_above_pick_m,
+        )
         for s in seeds
     ]
     return EvalCell(task, condition, len(rollouts), sum(r.success for r in rollouts), rollouts)
@@ -211,6 +250,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--n-action-steps", type=int, default=0)
     parser.add_argument("--max-steps", type=int, default=0, help="0 = the driver's episode length")
     parser.add_argument("--noise-std", type=float, default=1.0)
+    parser.add_argument(
+        "--start-above-pick",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="first put the arm M metres above the object to pick (a probe of local competence)",
+    )
     parser.add_argument("--plot", default="", help="save EEF paths of each task's cells to this PNG prefix")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
@@ -232,7 +278,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             cells = []
             for condition in args.condition:
                 cell = evaluate_policy(
-                    driver, policy, task, condition, seeds, n_steps, args.max_steps, args.noise_std
+                    driver,
+                    policy,
+                    task,
+                    condition,
+                    seeds,
+                    n_steps,
+                    args.max_steps,
+                    args.noise_std,
+                    start_above_pick_m=args.start_above_pick,
                 )
                 cells.append(cell)
                 print(json.dumps(cell.as_json()), flush=True)
