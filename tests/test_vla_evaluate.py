@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from afi_bt.plugins.vla.evaluate import pick_position, drive_above_pick, evaluate_policy, rollout
+from afi_bt.plugins.vla.evaluate import drive_above_pick, evaluate_policy, pick_position, rollout
 from afi_bt.types import EpisodeOutcome, EpisodeSpec, Observation
 
 
