@@ -13,8 +13,10 @@ tree:
     children:
       # eps_far must exceed how far a grasp point can lie from the target's centroid (the pen is grasped near
       # its end, 0.11 m from its centroid): at 0.08 m the stillness of that grasp was taken for a trap.
+      # eps_joint: the expert turns the pen upright by up to 1.5 rad of wrist in 1.5 s while its TCP moves < 0.03 m;
+      # the position-only criterion took that for a trap, so the joints must be still too.
       - behaviour: TrapMonitor
-        params: {window_s: 1.5, eps_stuck_m: 0.03, eps_far_m: 0.15, max_interventions: 3}
+        params: {window_s: 1.5, eps_stuck_m: 0.03, eps_far_m: 0.15, eps_joint_rad: 0.15, max_interventions: 3}
       - behaviour: Rollback
       - behaviour: SampleWaypoints
         params: {count: 10, radius_m: 0.15}
