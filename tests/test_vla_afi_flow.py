@@ -112,6 +112,29 @@ def test_training_is_reproducible_from_the_seed() -> None:
     assert a == b
 
 
+def test_relative_actions_learn_deltas_and_return_absolute_targets() -> None:
+    dataset = synthetic_dataset()
+    config = AfiFlowConfig(**TINY, relative_actions=True)
+    model, losses = train(
+        dataset,
+        config,
+        TrainConfig(steps=150, batch_size=16, warmup_steps=10, learning_rate=3e-3, num_threads=1),
+    )
+    assert np.mean(losses[-20:]) < 0.5 * np.mean(losses[:10])
+    # The stored statistics are those of the deltas (the synthetic ramps move a fraction of a unit per chunk).
+    assert float(model.action_std[:6].max()) < float(dataset.action[:, :6].std(0).min())
+    policy = AfiFlowPolicy(AfiFlowPolicyConfig(), model=model)
+    obs = observation()
+    chunks = policy.sample_chunks(obs, 4, 1e-4, np.random.default_rng(0))
+    moved = Observation(
+        obs.time_s, obs.joint_positions_rad + 0.5, obs.gripper_opening_m, obs.cameras, obs.instruction
+    )
+    shifted = policy.sample_chunks(moved, 4, 1e-4, np.random.default_rng(0))
+    # Same images, joints 0.5 rad further: the absolute targets follow the joints (the deltas differ only
+    # by what the state encoder makes of the new joints).
+    assert np.abs(shifted[:, :, :6] - chunks[:, :, :6] - 0.5).mean() < 0.25
+
+
 def test_noise_std_controls_sample_diversity(tiny_trained: tuple[AfiFlowModel, list[float]]) -> None:
     policy = AfiFlowPolicy(AfiFlowPolicyConfig(), model=tiny_trained[0])
     obs = observation()

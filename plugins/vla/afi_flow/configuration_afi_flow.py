@@ -50,6 +50,9 @@ class AfiFlowConfig:
         augment_shift_px: largest random image translation during training, in pixels of `image_size_px`.
         augment_brightness: largest relative brightness/contrast change during training.
         noise_samples_per_observation: flow (noise, t) draws per observation in one training batch.
+        relative_actions: the head predicts the 6 joint targets relative to the observed joints (openpi's delta
+            actions); the policy adds the observed joints back, so callers still get absolute targets. The
+            gripper opening stays absolute.
     """
 
     chunk_length: int = 20
@@ -70,6 +73,7 @@ class AfiFlowConfig:
     augment_shift_px: int = 3
     augment_brightness: float = 0.1
     noise_samples_per_observation: int = 2
+    relative_actions: bool = False
     type: str = field(default=POLICY_TYPE)
 
     def __post_init__(self) -> None:

@@ -87,7 +87,10 @@ class AfiFlowPolicy:
             cond = self.model.encode_observation(images, state, ids.to(self.device), offsets.to(self.device))
             noise_t = torch.from_numpy(noise).to(self.device, torch.float32)
             chunks = self.model.sample(cond.expand(num_samples, -1), noise_t, self.num_inference_steps)
-        return chunks.cpu().numpy().astype(np.float64)
+        out = chunks.cpu().numpy().astype(np.float64)
+        if cfg.relative_actions:
+            out[:, :, :6] += np.asarray(observation.joint_positions_rad, dtype=np.float64)
+        return out
 
 
 def benchmark_sample_chunks(

@@ -92,6 +92,8 @@ class BatchSampler:
         ds = self.dataset
         images = torch.from_numpy(ds.images[frames]).permute(0, 1, 4, 2, 3).float().div_(255.0)
         chunks = ds.action[ds.chunk_indices(frames, self.config.chunk_length)]
+        if self.config.relative_actions:
+            chunks = relative_chunks(chunks, ds.state[frames])
         ids, offsets = pack_token_ids([self.tokens_of_episode[e] for e in ds.episode_of_frame[frames]])
         return {
             "images": images,
@@ -100,6 +102,24 @@ class BatchSampler:
             "token_ids": ids,
             "token_offsets": offsets,
         }
+
+
+def relative_chunks(chunks: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """(B, H, 7) chunks with their 6 joint targets made relative to each frame's observed joints (B, 7)."""
+    out = chunks.copy()
+    out[:, :, :6] -= state[:, None, :6]
+    return out
+
+
+def action_statistics(dataset: DemoDataset, model_config: AfiFlowConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std (7,) of the targets the head learns: absolute actions, or whole relative chunks."""
+    if not model_config.relative_actions:
+        stats = dataset.statistics()
+        return stats["action_mean"], stats["action_std"]
+    frames = np.arange(len(dataset))
+    chunks = dataset.action[dataset.chunk_indices(frames, model_config.chunk_length)]
+    flat = relative_chunks(chunks, dataset.state).reshape(-1, chunks.shape[-1])
+    return flat.mean(0), flat.std(0)
 
 
 def _learning_rate(step: int, config: TrainConfig) -> float:
@@ -121,9 +141,8 @@ def train(
     generator = torch.Generator().manual_seed(train_config.seed)
     model = AfiFlowModel(model_config)
     stats = dataset.statistics()
-    model.set_normalization(
-        stats["state_mean"], stats["state_std"], stats["action_mean"], stats["action_std"]
-    )
+    action_mean, action_std = action_statistics(dataset, model_config)
+    model.set_normalization(stats["state_mean"], stats["state_std"], action_mean, action_std)
     ema = copy.deepcopy(model).eval() if train_config.ema_decay > 0 else None
     optimizer = torch.optim.AdamW(
         model.parameters(), lr=train_config.learning_rate, weight_decay=train_config.weight_decay
@@ -206,6 +225,11 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--chunk-length", type=int, default=AfiFlowConfig.chunk_length)
     parser.add_argument("--n-action-steps", type=int, default=AfiFlowConfig.n_action_steps)
     parser.add_argument("--image-size", type=int, default=AfiFlowConfig.image_size_px)
+    parser.add_argument(
+        "--relative-actions",
+        action="store_true",
+        help="predict joint targets relative to the observed joints (openpi's delta actions)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
     return parser
 
@@ -216,7 +240,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     demos_dir = args.demos_dir or args.out / "demos"
     model_config = AfiFlowConfig(
-        chunk_length=args.chunk_length, n_action_steps=args.n_action_steps, image_size_px=args.image_size
+        chunk_length=args.chunk_length,
+        n_action_steps=args.n_action_steps,
+        image_size_px=args.image_size,
+        relative_actions=args.relative_actions,
     )
     train_config = TrainConfig(
         steps=args.steps,
