@@ -339,3 +339,29 @@ def test_timeout_on_the_wall_clock_is_py_trees_timeout(tmp_path, registry):
     )
     root = build_tree(load(path, registry)).root
     assert type(root) is py_trees.decorators.Timeout and root.duration == 2.5
+
+
+def _params_by_behaviour(tree: str) -> dict[str, dict]:
+    definition = load_tree(resolve_tree_path(tree))
+    return {n.behaviour: dict(n.params) for n in definition.nodes() if n.kind == "behaviour" and n.behaviour}
+
+
+# What each ablation is allowed to change against the AFI tree (everything else must be the same, or its
+# figures would measure a different tree than the one they are compared with).
+ABLATED = {
+    "afi_no_rollback": {"Rollback"},
+    "afi_fixed_step_30": {"TrapMonitor", "FixedStepTrigger"},
+    "afi_fixed_step_60": {"TrapMonitor", "FixedStepTrigger"},
+    "afi_fixed_step_90": {"TrapMonitor", "FixedStepTrigger"},
+    "afi_ensemble": {"ProbeVLA"},
+}
+
+
+@pytest.mark.parametrize("ablation", sorted(ABLATED))
+def test_ablation_trees_differ_from_afi_only_in_what_they_ablate(ablation: str) -> None:
+    main = _params_by_behaviour("afi")
+    other = _params_by_behaviour(f"ablations/{ablation}.yaml")
+    for behaviour in (set(main) | set(other)) - ABLATED[ablation]:
+        assert other.get(behaviour) == main.get(behaviour), (
+            f"{ablation}: {behaviour} differs from the afi tree"
+        )

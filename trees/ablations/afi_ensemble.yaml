@@ -9,6 +9,7 @@ plugins:
   vla: {kind: vla, type: afi_flow}
   vla_b: {kind: vla, type: afi_flow, params: {checkpoint_path: afi_flow_seed1}}
 episode: {robot: robot, max_steps: 300, task: place_carrot, condition: position}
+# Parameters as in ../afi_intervention.yaml except the ablated part (a test in tests/test_treefile_build.py checks it).
 tree:
   sequence:
     name: AFI ensemble
@@ -22,10 +23,12 @@ tree:
                 memory: true
                 children:
                   - behaviour: TrapMonitor
+                    params: {window_s: 1.5, eps_stuck_m: 0.03, eps_far_m: 0.15, eps_joint_rad: 0.15, max_interventions: 3}
                   - behaviour: Rollback
                   - behaviour: SampleWaypoints
+                    params: {count: 10, radius_m: 0.15}
                   - behaviour: ProbeVLA
-                    params: {vlas: [vla, vla_b], num_samples: 4}
+                    params: {vlas: [vla, vla_b], num_samples: 4, noise_std: 1.0}
                   - behaviour: Score
                   - behaviour: Commit
                     params: {execute_steps: 16}

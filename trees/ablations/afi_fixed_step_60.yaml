@@ -6,6 +6,7 @@ include:
 plugins:
   vla: {kind: vla, type: afi_flow}
 episode: {robot: robot, max_steps: 300, task: place_carrot, condition: position}
+# Parameters as in ../afi_intervention.yaml except the ablated part (a test in tests/test_treefile_build.py checks it).
 tree:
   sequence:
     name: AFI fixed step 60
@@ -22,7 +23,9 @@ tree:
                     params: {at_step: 60}
                   - behaviour: Rollback
                   - behaviour: SampleWaypoints
+                    params: {count: 10, radius_m: 0.15}
                   - behaviour: ProbeVLA
+                    params: {vlas: [vla], num_samples: 8, noise_std: 1.0}
                   - behaviour: Score
                   - behaviour: Commit
                     params: {execute_steps: 16}

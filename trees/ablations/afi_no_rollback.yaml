@@ -6,6 +6,7 @@ include:
 plugins:
   vla: {kind: vla, type: afi_flow}
 episode: {robot: robot, max_steps: 300, task: place_carrot, condition: position}
+# Parameters as in ../afi_intervention.yaml except the ablated part (a test in tests/test_treefile_build.py checks it).
 tree:
   sequence:
     name: AFI without rollback
@@ -19,9 +20,12 @@ tree:
                 memory: true
                 children:
                   - behaviour: TrapMonitor
+                    params: {window_s: 1.5, eps_stuck_m: 0.03, eps_far_m: 0.15, eps_joint_rad: 0.15, max_interventions: 3}
                   - behaviour: SampleWaypoints
+                    params: {count: 10, radius_m: 0.15}
                     remap: {centre_m: eef_position_m}
                   - behaviour: ProbeVLA
+                    params: {vlas: [vla], num_samples: 8, noise_std: 1.0}
                   - behaviour: Score
                   - behaviour: Commit
                     params: {execute_steps: 16}
