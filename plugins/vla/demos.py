@@ -160,8 +160,9 @@ def record_episode(
     """Run the expert closed loop for one episode and keep every (observation, commanded action) pair.
 
     The episode ends `settle_steps` ticks after the driver first reports success, or after the step budget.
-    With `config.perturbation_rad` > 0 (drawn per episode with `perturbed_fraction`) the executed joint targets
-    carry a slowly varying offset; the recorded action is always the expert's own.
+    In a perturbed episode (drawn with `perturbed_fraction`) the arm may first be driven, unrecorded, to a
+    jittered start pose, and the executed joint targets carry a slowly varying offset; the recorded action is
+    always the expert's own.
     """
     perturbed = config.perturbation_rad > 0 or config.start_pose_jitter_rad > 0
     perturb = perturbed and rng.uniform() < config.perturbed_fraction
@@ -205,9 +206,8 @@ def record_episode(
         actions.append(action)
         executed = action[:6].astype(np.float64)
         if perturb and config.perturbation_rad > 0:
-            offset = decay * offset + np.sqrt(1.0 - decay**2) * config.perturbation_rad * rng.standard_normal(
-                6
-            )
+            kick = config.perturbation_rad * rng.standard_normal(6)
+            offset = decay * offset + np.sqrt(1.0 - decay**2) * kick  # stationary std: perturbation_rad
             executed = executed + offset
         driver.send_action(executed, float(action[6]))
         driver.wait_for_next_tick()
