@@ -290,17 +290,19 @@ def _require_run_dir(run_dir: Path) -> None:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
-    from afi_bt.evaluation import evaluate, format_table
+    from afi_bt.evaluation import DEFAULT_OUT, evaluate, format_table, write_results
 
     cells = evaluate(
         args.trees, args.tasks or None, args.conditions or None, args.trials, args.seed, args.overrides, args.out,
         workers=args.workers, progress=not args.json, keep_runs=args.keep_runs, backend=args.backend,
         address=args.ray_address,
     )  # fmt: skip
+    written = write_results(args.out or DEFAULT_OUT, cells)
     if args.json:
         print(json.dumps([cell.as_dict() for cell in cells], indent=2))
     else:
         print(format_table(cells))
+        print(f"written: {', '.join(str(p) for p in written)}", file=sys.stderr)
     return EXIT_OK
 
 

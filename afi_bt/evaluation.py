@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing
 import os
@@ -14,6 +15,10 @@ from typing import Any
 #: The simulated Piper's tasks and conditions (the command-line contract of DESIGN.md).
 TASKS = ("place_carrot", "remove_lid", "slot_pen", "stack_tape")
 CONDITIONS = ("id", "position", "color", "task", "background")
+
+
+#: Where `afi eval` keeps its result store and tables when no --out is given.
+DEFAULT_OUT = Path("runs") / "eval"
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -242,7 +247,7 @@ def evaluate(
     if backend not in ("local", "ray"):
         raise ValueError(f"--backend must be local or ray, got {backend!r}")
     keys = episode_keys(trees, tasks or TASKS, conditions or CONDITIONS, trials, first_seed, overrides)
-    out = out or Path("runs") / "eval"
+    out = out or DEFAULT_OUT
     store = ResultStore(out / "results.sqlite")
     try:
         done = store.done()
@@ -267,25 +272,87 @@ def evaluate(
         store.close()
 
 
-def format_table(cells: Sequence[Cell]) -> str:
-    """A Markdown table like the paper's Table 1: successes/trials per condition, the average, and the 95% CI."""
+def _percent_with_interval(successes: int, trials: int) -> str:
+    if not trials:
+        return "-"
+    low, high = wilson_interval(successes, trials)
+    return f"{100 * successes / trials:.1f}% [{100 * low:.0f}, {100 * high:.0f}]"
+
+
+def format_table(cells: Sequence[Cell], baseline: str = "baseline") -> str:
+    """A Markdown table like the paper's Table 1.
+
+    One row per (task, tree): successes/trials per condition, the average with its 95% Wilson interval and,
+    where the `baseline` tree was evaluated on that task, the difference of the averages in points. Below,
+    one "all tasks" row per tree sums the tasks.
+    """
     conditions = [c for c in CONDITIONS if any(cell.condition == c for cell in cells)]
     conditions += sorted({cell.condition for cell in cells} - set(conditions))
     rows: dict[tuple[str, str], dict[str, Cell]] = {}
     for cell in cells:
         rows.setdefault((cell.task, cell.tree), {})[cell.condition] = cell
+    trees = list(dict.fromkeys(cell.tree for cell in cells))
+    tasks = list(dict.fromkeys(cell.task for cell in cells))
+    if len(tasks) > 1:
+        for tree in trees:
+            summed: dict[str, Cell] = {}
+            for condition in conditions:
+                found = [rows[(t, tree)][condition] for t in tasks if condition in rows.get((t, tree), {})]
+                if found:
+                    summed[condition] = Cell(
+                        tree,
+                        "all tasks",
+                        condition,
+                        sum(c.trials for c in found),
+                        sum(c.successes for c in found),
+                    )
+            rows[("all tasks", tree)] = summed
+
+    def average(by_condition: dict[str, Cell]) -> tuple[int, int]:
+        return sum(c.successes for c in by_condition.values()), sum(c.trials for c in by_condition.values())
+
     lines = [
-        "| Task | Tree | " + " | ".join(conditions) + " | Average |",
-        "| --- | --- | " + " | ".join("---" for _ in conditions) + " | --- |",
+        "| Task | Tree | " + " | ".join(conditions) + f" | Average | vs {baseline} |",
+        "| --- | --- | " + " | ".join("---" for _ in conditions) + " | --- | --- |",
     ]
     for (task, tree), by_condition in rows.items():
         parts = []
         for condition in conditions:
             found = by_condition.get(condition)
             parts.append(f"{found.successes}/{found.trials}" if found else "-")
-        total_s = sum(c.successes for c in by_condition.values())
-        total_n = sum(c.trials for c in by_condition.values())
-        low, high = wilson_interval(total_s, total_n)
-        average = f"{100 * total_s / total_n:.1f}% [{100 * low:.0f}, {100 * high:.0f}]" if total_n else "-"
-        lines.append(f"| {task} | {tree} | " + " | ".join(parts) + f" | {average} |")
+        total_s, total_n = average(by_condition)
+        reference = rows.get((task, baseline))
+        delta = "-"
+        if tree != baseline and reference and total_n:
+            ref_s, ref_n = average(reference)
+            if ref_n:
+                delta = f"{100 * (total_s / total_n - ref_s / ref_n):+.1f}"
+        lines.append(
+            f"| {task} | {tree} | "
+            + " | ".join(parts)
+            + f" | {_percent_with_interval(total_s, total_n)} | {delta} |"
+        )
     return "\n".join(lines)
+
+
+def write_results(out: Path, cells: Sequence[Cell]) -> list[Path]:
+    """Write `results.md` (the table), `results.csv` and `results.json` (one record per cell, with the 95%
+    interval) into `out`; returns the paths."""
+    import csv
+
+    out.mkdir(parents=True, exist_ok=True)
+    records = [cell.as_dict() for cell in cells]
+    md, csv_path, js = out / "results.md", out / "results.csv", out / "results.json"
+    md.write_text(format_table(cells) + "\n")
+    js.write_text(json.dumps(records, indent=2) + "\n")
+    with csv_path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(
+            ["tree", "task", "condition", "trials", "successes", "success_rate", "ci95_low", "ci95_high"]
+        )
+        for r in records:
+            writer.writerow(
+                [r["tree"], r["task"], r["condition"], r["trials"], r["successes"], f"{r['success_rate']:.4f}",
+                 *r["ci95"]]
+            )  # fmt: skip
+    return [md, csv_path, js]

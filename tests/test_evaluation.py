@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import json
 import os
 import signal
 import sqlite3
@@ -12,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from afi_bt.evaluation import Cell, evaluate, format_table, wilson_interval
+from afi_bt.evaluation import Cell, evaluate, format_table, wilson_interval, write_results
 
 SHORT = ["episode.max_steps=15"]  # short episodes: this tests bookkeeping, not the expert
 
@@ -27,6 +29,31 @@ def test_table_reads_like_the_papers():
     cells = [Cell("afi", "place_carrot", "id", 20, 20), Cell("afi", "place_carrot", "position", 20, 13)]
     table = format_table(cells)
     assert "| place_carrot | afi | 20/20 | 13/20 | 82.5% [" in table
+
+
+def test_table_gives_the_difference_to_the_baseline_and_an_all_tasks_row(tmp_path: Path):
+    cells = [
+        Cell("baseline", "place_carrot", "position", 20, 2),
+        Cell("baseline", "stack_tape", "position", 20, 4),
+        Cell("afi", "place_carrot", "position", 20, 8),
+        Cell("afi", "stack_tape", "position", 20, 4),
+    ]
+    lines = format_table(cells).splitlines()
+    assert lines[0] == "| Task | Tree | position | Average | vs baseline |"
+    assert lines[2].startswith("| place_carrot | baseline | 2/20 | 10.0% [") and lines[2].endswith("| - |")
+    assert lines[4].startswith("| place_carrot | afi | 8/20 | 40.0% [") and lines[4].endswith("| +30.0 |")
+    assert lines[5].startswith("| stack_tape | afi | 4/20 | 20.0% [") and lines[5].endswith("| +0.0 |")
+    assert lines[6].startswith("| all tasks | baseline | 6/40 | 15.0% [") and lines[6].endswith("| - |")
+    assert lines[7].startswith("| all tasks | afi | 12/40 | 30.0% [") and lines[7].endswith("| +15.0 |")
+    md, csv_path, js = write_results(tmp_path, cells)
+    assert md.read_text().startswith(lines[0])
+    rows = list(csv.DictReader(csv_path.open()))
+    assert rows[2] == {
+        "tree": "afi", "task": "place_carrot", "condition": "position", "trials": "20", "successes": "8",
+        "success_rate": "0.4000", "ci95_low": str(round(wilson_interval(8, 20)[0], 4)),
+        "ci95_high": str(round(wilson_interval(8, 20)[1], 4)),
+    }  # fmt: skip
+    assert json.loads(js.read_text())[0]["ci95"] == [round(v, 4) for v in wilson_interval(2, 20)]
 
 
 def _rows(db: Path) -> list[tuple[str, str, str, int]]:
