@@ -297,14 +297,14 @@ def format_table(cells: Sequence[Cell], baseline: str = "baseline") -> str:
         for tree in trees:
             summed: dict[str, Cell] = {}
             for condition in conditions:
-                found = [rows[(t, tree)][condition] for t in tasks if condition in rows.get((t, tree), {})]
-                if found:
+                per_task = [rows[(t, tree)][condition] for t in tasks if condition in rows.get((t, tree), {})]
+                if per_task:
                     summed[condition] = Cell(
                         tree,
                         "all tasks",
                         condition,
-                        sum(c.trials for c in found),
-                        sum(c.successes for c in found),
+                        sum(c.trials for c in per_task),
+                        sum(c.successes for c in per_task),
                     )
             rows[("all tasks", tree)] = summed
 
