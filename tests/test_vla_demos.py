@@ -104,3 +104,16 @@ def test_start_pose_jitter_moves_the_arm_off_home_before_recording() -> None:
     assert 0.02 < np.abs(first).max() <= 0.2
     # The unrecorded ticks that drove it there are not in the episode.
     assert len(robot.sent) == len(record.action) + 5
+
+
+def test_recording_refuses_a_driver_with_another_reset_jitter(tmp_path: Path) -> None:
+    from afi_bt.plugins.vla.demos import record_demonstrations
+
+    class JitteredDouble(DoubleRobot):
+        def __init__(self) -> None:
+            super().__init__()
+            self.config.reset_jitter_m = 0.01  # type: ignore[attr-defined]
+
+    config = DemoRecordingConfig(camera_names=("front",), image_size_px=16, reset_jitter_m=0.025)
+    with pytest.raises(ValueError, match="reset_jitter_m=0.01 but the recording asks for 0.025"):
+        record_demonstrations(tmp_path, config, JitteredDouble, DoubleVLA)

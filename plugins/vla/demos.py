@@ -286,6 +286,13 @@ def record_demonstrations(
         }
     driver = make_driver()
     expert = make_expert()
+    driver_jitter = getattr(getattr(driver, "config", None), "reset_jitter_m", None)
+    if driver_jitter is not None and driver_jitter != config.reset_jitter_m:
+        # The index would record one jitter while the scenes had another.
+        raise ValueError(
+            f"the driver resets with reset_jitter_m={driver_jitter} but the recording asks for "
+            f"{config.reset_jitter_m}; create the driver with the recording's jitter"
+        )
     driver.connect()
     index["fps"] = float(driver.control_rate_hz)
     try:

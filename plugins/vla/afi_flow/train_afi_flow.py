@@ -219,7 +219,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "--perturbed-fraction",
         type=float,
         default=DemoRecordingConfig.perturbed_fraction,
-        help="share of demonstrations recorded with that noise",
+        help="share of demonstrations that are perturbed (start pose and joint-target noise)",
     )
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--chunk-length", type=int, default=AfiFlowConfig.chunk_length)
