@@ -101,39 +101,18 @@ def detect_memory_trap(
     if joints_rad is not None and len(joints_rad) == len(times):
         joints = np.asarray(joints_rad, dtype=np.float64)
         joint_motion = float(np.abs(joints[-1] - joints[earlier]).max())
+
+    def verdict(trapped: bool, reason: str) -> TrapCheck:
+        return TrapCheck(trapped, displacement, distance, True, reason, joint_motion)
+
     if displacement >= eps_stuck_m:
-        return TrapCheck(
-            False,
-            displacement,
-            distance,
-            True,
-            f"{moved} (>= eps_stuck {eps_stuck_m:.3f} m): moving",
-            joint_motion,
-        )
+        return verdict(False, f"{moved} (>= eps_stuck {eps_stuck_m:.3f} m): moving")
     if distance <= eps_far_m:
-        return TrapCheck(
-            False,
-            displacement,
-            distance,
-            True,
-            f"stuck ({moved}) but {far} (<= eps_far {eps_far_m:.3f} m): near the goal",
-            joint_motion,
-        )
+        return verdict(False, f"stuck ({moved}) but {far} (<= eps_far {eps_far_m:.3f} m): near the goal")
     if eps_joint_rad is not None and joint_motion >= eps_joint_rad:
-        return TrapCheck(
+        return verdict(
             False,
-            displacement,
-            distance,
-            True,
             f"TCP still ({moved}) but a joint turned {joint_motion:.3f} rad (>= eps_joint "
             f"{eps_joint_rad:.3f} rad): working in place",
-            joint_motion,
         )
-    return TrapCheck(
-        True,
-        displacement,
-        distance,
-        True,
-        f"stuck ({moved} < {eps_stuck_m:.3f} m) and {far} (> {eps_far_m:.3f} m): trap",
-        joint_motion,
-    )
+    return verdict(True, f"stuck ({moved} < {eps_stuck_m:.3f} m) and {far} (> {eps_far_m:.3f} m): trap")

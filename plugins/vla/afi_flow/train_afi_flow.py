@@ -182,6 +182,15 @@ def train(
     return final.eval(), losses
 
 
+# DemoRecordingConfig fields set from the command line (`--reset-jitter-m` ...), with their help texts.
+RECORDING_OPTIONS = {
+    "reset_jitter_m": "object position jitter of the recorded scenes, m",
+    "perturbation_rad": "DART-style joint-target noise while recording (the clean expert targets are the labels), rad",
+    "start_pose_jitter_rad": "in perturbed demonstrations, start from a pose this far (per joint, uniform) from home, rad",
+    "perturbed_fraction": "share of demonstrations that are perturbed (start pose and joint-target noise)",
+}
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="train_afi_flow",
@@ -197,30 +206,13 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--batch-size", type=int, default=TrainConfig.batch_size)
     parser.add_argument("--learning-rate", type=float, default=TrainConfig.learning_rate)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--reset-jitter-m",
-        type=float,
-        default=DemoRecordingConfig.reset_jitter_m,
-        help="object position jitter of the recorded scenes, m",
-    )
-    parser.add_argument(
-        "--perturbation-rad",
-        type=float,
-        default=DemoRecordingConfig.perturbation_rad,
-        help="DART-style joint-target noise while recording (the clean expert targets are the labels), rad",
-    )
-    parser.add_argument(
-        "--start-pose-jitter-rad",
-        type=float,
-        default=DemoRecordingConfig.start_pose_jitter_rad,
-        help="in perturbed demonstrations, start from a pose this far (per joint, uniform) from home, rad",
-    )
-    parser.add_argument(
-        "--perturbed-fraction",
-        type=float,
-        default=DemoRecordingConfig.perturbed_fraction,
-        help="share of demonstrations that are perturbed (start pose and joint-target noise)",
-    )
+    for name, help_text in RECORDING_OPTIONS.items():
+        parser.add_argument(
+            "--" + name.replace("_", "-"),
+            type=float,
+            default=getattr(DemoRecordingConfig, name),
+            help=help_text,
+        )
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--chunk-length", type=int, default=AfiFlowConfig.chunk_length)
     parser.add_argument("--n-action-steps", type=int, default=AfiFlowConfig.n_action_steps)
@@ -257,10 +249,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         demos_per_task=args.demos_per_task,
         image_size_px=args.image_size,
         camera_names=model_config.camera_names,
-        reset_jitter_m=args.reset_jitter_m,
-        perturbation_rad=args.perturbation_rad,
-        perturbed_fraction=args.perturbed_fraction,
-        start_pose_jitter_rad=args.start_pose_jitter_rad,
+        **{name: getattr(args, name) for name in RECORDING_OPTIONS},
     )
     from afi_bt.registry import default_registry
 
