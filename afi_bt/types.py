@@ -68,14 +68,19 @@ class Observation:
 class EpisodeSpec:
     """What an episode is: the task, the test condition and the seed that fix its scene.
 
-    A real robot ignores `task`, `condition` and `seed` (a human sets the scene) but still reports the
-    instruction it was given.
+    A real robot ignores `task`, `condition`, `seed` and `layout_shift_m` (a human sets the scene) but still
+    reports the instruction it was given.
+
+    Attributes:
+        layout_shift_m: a simulator moves the objects the position condition moves by this much (x, y) more;
+            demonstration recordings use it to lay the task out in other places.
     """
 
     task: str = "place_carrot"
     condition: str = "id"
     seed: int = 0
     instruction: str | None = None
+    layout_shift_m: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,14 @@ import pytest
 
 from afi_bt.robots.sim_piper.model import quat_from_matrix, rot_y
 from afi_bt.robots.sim_piper.sim_piper import SimPiper
-from afi_bt.robots.sim_piper.tasks import CONDITIONS, TASKS, SceneState, build_scene_spec, judge
+from afi_bt.robots.sim_piper.tasks import (
+    CONDITIONS,
+    POSITION_SHIFT_M,
+    TASKS,
+    SceneState,
+    build_scene_spec,
+    judge,
+)
 from afi_bt.types import EpisodeSpec
 
 UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0])
@@ -70,6 +77,25 @@ def test_position_shifts_match_the_appendix() -> None:
     assert moved("slot_pen", "plate") == pytest.approx(0.05, abs=0.005)
     assert moved("stack_tape", "brown tape") == pytest.approx(0.05, abs=0.005)
     assert moved("stack_tape", "grey tape") == pytest.approx(0.05, abs=0.005)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_a_layout_shift_moves_what_the_position_condition_moves(task: str) -> None:
+    shift = np.array([0.02, -0.07])
+    nominal = build_scene_spec(task, "id", 3, jitter_m=0.0)
+    moved = build_scene_spec(task, "id", 3, jitter_m=0.0, layout_shift_m=tuple(shift))
+    # The position condition has its own seed stream: compare without jitter.
+    position = build_scene_spec(task, "position", 3, jitter_m=0.0)
+    for a, b, c in zip(nominal.objects, moved.objects, position.objects, strict=True):
+        by_shift = np.subtract(b.position_m, a.position_m)[:2]
+        by_condition = np.subtract(c.position_m, a.position_m)[:2]
+        if np.allclose(by_condition, 0.0):
+            np.testing.assert_allclose(by_shift, 0.0, atol=1e-12)  # what stays, stays
+        else:
+            # (the lid keeps a 2 mm jitter of its own on the pot)
+            np.testing.assert_allclose(by_condition, POSITION_SHIFT_M[task], atol=0.003)
+            np.testing.assert_allclose(by_shift, shift, atol=1e-12)
+    assert moved.pick.position_m != nominal.pick.position_m
 
 
 def test_carrot_in_the_pot_counts_and_beside_it_does_not() -> None:

@@ -117,3 +117,88 @@ def test_recording_refuses_a_driver_with_another_reset_jitter(tmp_path: Path) ->
     config = DemoRecordingConfig(camera_names=("front",), image_size_px=16, reset_jitter_m=0.025)
     with pytest.raises(ValueError, match="reset_jitter_m=0.01 but the recording asks for 0.025"):
         record_demonstrations(tmp_path, config, JitteredDouble, DoubleVLA)
+
+
+def test_a_local_skill_episode_lays_the_task_out_elsewhere_and_starts_near_the_object() -> None:
+    from afi_bt.plugins.vla.demos import pick_position
+    from afi_bt.robots.sim_piper.expert import SimExpert, tcp_pose
+    from afi_bt.robots.sim_piper.sim_piper import SimPiper
+    from afi_bt.robots.sim_piper.tasks import build_scene_spec
+
+    driver = SimPiper()
+    config = DemoRecordingConfig(image_size_px=16, local_fraction=1.0, max_steps=28, settle_steps=0)
+    try:
+        spec = EpisodeSpec("stack_tape", "id", 4)
+        record = record_episode(driver, SimExpert(), spec, config, np.random.default_rng(2))
+        shift = np.asarray(record.layout_shift_m)
+        assert record.local and 0.0 < np.linalg.norm(shift) <= config.local_layout_shift_m
+        nominal = np.asarray(build_scene_spec("stack_tape", "id", 4).pick.position_m)
+        tape = pick_position(driver.get_observation().extras)
+        assert tape is not None
+        np.testing.assert_allclose(tape[:2], nominal[:2] + shift, atol=0.005)
+        # The first recorded frame is already near the object (the drive there is not recorded), tool down.
+        tcp = tcp_pose(record.state[0, :6].astype(float))
+        offset = tcp[:3, 3] - tape
+        assert np.hypot(offset[0], offset[1]) <= config.local_start_xy_m + 0.01
+        assert config.local_start_height_m[0] - 0.01 <= offset[2] <= config.local_start_height_m[1] + 0.01
+        assert tcp[2, 2] < -0.95
+        assert len(record.action) == 28 - config.local_start_ticks - 5  # the drive there counts
+    finally:
+        driver.disconnect()
+
+
+def test_without_local_skill_episodes_the_cache_key_is_unchanged() -> None:
+    # Caches recorded before local-skill episodes existed must stay valid.
+    assert not any(k.startswith("local") for k in DemoRecordingConfig().key())
+    assert DemoRecordingConfig(local_fraction=0.5).key()["local_fraction"] == 0.5
+
+
+def _double_config() -> DemoRecordingConfig:
+    return DemoRecordingConfig(
+        tasks=("place_carrot", "slot_pen"), demos_per_task=2, camera_names=("front",), image_size_px=16
+    )
+
+
+def test_recording_in_two_processes_gives_the_same_index_as_in_one(tmp_path: Path) -> None:
+    from functools import partial
+
+    from afi_bt.plugins.vla.demos import record_demonstrations
+
+    make_robot = partial(DoubleRobot, DoubleRobotConfig(succeed_after_steps=6))
+    for workers in (1, 2):
+        record_demonstrations(
+            tmp_path / str(workers), _double_config(), make_robot, DoubleVLA, workers=workers
+        )
+    one, two = (json.loads((tmp_path / w / "index.json").read_text()) for w in ("1", "2"))
+    assert one == two
+    assert [e["task"] for e in one["episodes"]] == ["place_carrot"] * 2 + ["slot_pen"] * 2
+    assert sorted(p.name for p in (tmp_path / "2").iterdir()) == sorted(
+        ["index.json"] + [e["file"] for e in one["episodes"]]
+    )  # no shard left behind
+
+
+def test_an_interrupted_worker_recording_resumes_from_its_shards(tmp_path: Path) -> None:
+    from afi_bt.plugins.vla.demos import record_demonstrations
+
+    def robot() -> DoubleRobot:
+        return DoubleRobot(DoubleRobotConfig(succeed_after_steps=6))
+
+    config = _double_config()
+    record_demonstrations(tmp_path, config, robot, DoubleVLA)
+    index = json.loads((tmp_path / "index.json").read_text())
+    # What a crash of a two-worker recording leaves: one shard per task, no merged index.
+    for task in config.tasks:
+        shard = dict(index, episodes=[e for e in index["episodes"] if e["task"] == task], failed=[])
+        (tmp_path / f"index.{task}.json").write_text(json.dumps(shard))
+    (tmp_path / "index.json").unlink()
+    stamps = {p.name: p.stat().st_mtime_ns for p in tmp_path.glob("*.npz")}
+    robots: list[DoubleRobot] = []
+
+    def counted() -> DoubleRobot:
+        robots.append(robot())
+        return robots[-1]
+
+    record_demonstrations(tmp_path, config, counted, DoubleVLA)
+    assert json.loads((tmp_path / "index.json").read_text())["episodes"] == index["episodes"]
+    assert all(not r.sent for r in robots)  # nothing recorded again
+    assert {p.name: p.stat().st_mtime_ns for p in tmp_path.glob("*.npz")} == stamps

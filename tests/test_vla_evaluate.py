@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from afi_bt.plugins.vla.evaluate import drive_above_pick, evaluate_policy, pick_position, rollout
+from afi_bt.plugins.vla.demos import drive_near_pick, pick_position
+from afi_bt.plugins.vla.evaluate import evaluate_policy, rollout
 from afi_bt.types import EpisodeOutcome, EpisodeSpec, Observation
 
 
@@ -75,7 +76,7 @@ def test_evaluation_counts_failures_at_the_episode_length() -> None:
     assert cell.as_json()["reasons"][0] == "joint 1 at 0.50 rad"
 
 
-def test_drive_above_pick_puts_the_tcp_over_the_object() -> None:
+def test_drive_near_pick_puts_the_tcp_where_asked() -> None:
     from afi_bt.robots.sim_piper.sim_piper import SimPiper
 
     driver = SimPiper()
@@ -83,8 +84,8 @@ def test_drive_above_pick_puts_the_tcp_over_the_object() -> None:
         obs = driver.reset(EpisodeSpec("place_carrot", "position", 3))
         carrot = pick_position(obs.extras)
         assert carrot is not None
-        obs = drive_above_pick(driver, obs, 0.08)
+        obs = drive_near_pick(driver, obs, np.array([0.02, -0.01, 0.08]))
         tcp = np.asarray(obs.extras["tcp_position_m"])
-        np.testing.assert_allclose(tcp, carrot + [0.0, 0.0, 0.08], atol=0.015)
+        np.testing.assert_allclose(tcp, carrot + [0.02, -0.01, 0.08], atol=0.015)
     finally:
         driver.disconnect()

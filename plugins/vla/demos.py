@@ -4,7 +4,8 @@ Format (one directory):
 
     index.json                   what was recorded: {"format": "afi_demos/1", "fps", "image_size_px",
                                  "camera_names", "state_names", "action_names", "episodes": [{"file", "task",
-                                 "condition", "seed", "instruction", "num_frames", "reason"}, ...]}
+                                 "condition", "seed", "instruction", "num_frames", "reason"[, "local",
+                                 "layout_shift_m"]}, ...]}
     <task>_<condition>_<seed>.npz  one successful episode, arrays over its T control ticks:
         <camera> (T, S, S, 3) uint8   RGB of each camera in `camera_names`, resized to S = image_size_px
         state    (T, 7) float32       measured joints (rad) and gripper opening (m) at the tick
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +49,42 @@ def observation_state(observation: Observation) -> np.ndarray:
     )
 
 
+def pick_position(extras: dict[str, Any]) -> FloatArray | None:
+    """The position of the object to pick, where a simulator publishes its scene and object poses in `extras`."""
+    scene, poses = extras.get("scene"), extras.get("object_poses")
+    roles = getattr(scene, "roles", None)
+    if roles is None or poses is None or roles.get("pick") not in poses:
+        return None
+    return np.asarray(poses[roles["pick"]], dtype=float)[:3]
+
+
+def drive_near_pick(
+    driver: Any, obs: Observation, offset_m: FloatArray, yaw_offset_rad: float = 0.0, ticks: int = 20
+) -> Observation:
+    """Move the arm (joint-interpolated over `ticks`) to a top-down pose at `offset_m` from the object to pick.
+
+    Where AFI's waypoints bring the arm: near the object, the tool pointing down. It uses the simulator's
+    privileged object poses and the expert's IK, so it only runs on `sim_piper`. Returns the observation after
+    the move.
+    """
+    from afi_bt.robots.sim_piper.expert import natural_yaw, reachable_pose, solve_ik, top_down
+
+    target = pick_position(obs.extras)
+    if target is None:
+        raise ValueError("drive_near_pick needs a simulator that publishes its scene and object poses")
+    near = target + np.asarray(offset_m, dtype=float).reshape(3)
+    start = np.asarray(obs.joint_positions_rad, dtype=float)
+    pose = reachable_pose(top_down(near, natural_yaw(near) + yaw_offset_rad), start)
+    goal, _ = solve_ik(pose, start)
+    for s in np.linspace(0.0, 1.0, ticks + 1)[1:]:
+        driver.send_action(start + s * (goal - start), float(obs.gripper_opening_m))
+        driver.wait_for_next_tick()
+    for _ in range(5):  # let the servos settle
+        driver.send_action(goal, float(obs.gripper_opening_m))
+        driver.wait_for_next_tick()
+    return driver.get_observation()
+
+
 @dataclass
 class EpisodeRecord:
     """One recorded episode, in memory (see the module docstring for the on-disk layout)."""
@@ -61,6 +98,8 @@ class EpisodeRecord:
     action: np.ndarray
     success: bool
     reason: str
+    layout_shift_m: tuple[float, float] = (0.0, 0.0)
+    local: bool = False
 
     @property
     def file_name(self) -> str:
@@ -95,6 +134,16 @@ class DemoRecordingConfig:
         start_pose_jitter_rad: in perturbed episodes the arm is first driven (unrecorded) to a start pose this
             far (uniform, per joint) from where the reset left it, as a teleoperator leaves the arm anywhere.
         start_pose_ticks: control ticks given to reach that start pose.
+        local_fraction: share of *local-skill* episodes. In one, the task's pick area is laid out elsewhere
+            (a layout shift uniform in a disc of `local_layout_shift_m`), the arm is first driven, unrecorded,
+            to a top-down pose near the object to pick (`local_start_xy_m` sideways at most, a height in
+            `local_start_height_m` above it), and the expert finishes the task from there. This stands in for
+            the broad pretraining of a real VLA: the skill to finish a task from near the object, wherever it
+            is. The episodes from home all keep the training layout, so the way there stays memorised.
+        local_layout_shift_m: radius of the layout shifts of local-skill episodes, m.
+        local_start_xy_m: how far sideways from the object a local-skill episode may start, m.
+        local_start_height_m: (low, high) start heights above the object's centre, m.
+        local_start_ticks: control ticks given to reach the local start pose.
     """
 
     tasks: tuple[str, ...] = TASKS
@@ -113,9 +162,15 @@ class DemoRecordingConfig:
     perturbation_ticks: float = 8.0
     start_pose_jitter_rad: float = 0.0
     start_pose_ticks: int = 15
+    local_fraction: float = 0.0
+    local_layout_shift_m: float = 0.16
+    local_start_xy_m: float = 0.03
+    local_start_height_m: tuple[float, float] = (0.03, 0.1)
+    local_start_ticks: int = 20
 
     def __post_init__(self) -> None:
         self.tasks = tuple(self.tasks)
+        self.local_start_height_m = (float(self.local_start_height_m[0]), float(self.local_start_height_m[1]))
         self.camera_names = tuple(self.camera_names)
         if self.demos_per_task < 1:
             raise ValueError(f"demos_per_task must be >= 1, got {self.demos_per_task}")
@@ -135,6 +190,18 @@ class DemoRecordingConfig:
             )
         if self.start_pose_jitter_rad < 0 or self.start_pose_ticks < 1:
             raise ValueError("start_pose_jitter_rad must be >= 0 and start_pose_ticks >= 1")
+        low, high = self.local_start_height_m
+        if (
+            not 0.0 <= self.local_fraction <= 1.0
+            or self.local_layout_shift_m < 0
+            or self.local_start_xy_m < 0
+            or not 0 < low <= high
+            or self.local_start_ticks < 1
+        ):
+            raise ValueError(
+                "local_fraction must be in [0, 1], local_layout_shift_m and local_start_xy_m >= 0, "
+                "local_start_height_m (low, high) with 0 < low <= high and local_start_ticks >= 1"
+            )
 
     def key(self) -> dict[str, Any]:
         """What must match for a cached directory to be reused."""
@@ -151,6 +218,17 @@ class DemoRecordingConfig:
             "perturbation_ticks": self.perturbation_ticks,
             "start_pose_jitter_rad": self.start_pose_jitter_rad,
             "start_pose_ticks": self.start_pose_ticks,
+            **(
+                {
+                    "local_fraction": self.local_fraction,
+                    "local_layout_shift_m": self.local_layout_shift_m,
+                    "local_start_xy_m": self.local_start_xy_m,
+                    "local_start_height_m": list(self.local_start_height_m),
+                    "local_start_ticks": self.local_start_ticks,
+                }
+                if self.local_fraction > 0
+                else {}  # so caches recorded before local-skill episodes existed stay valid
+            ),
         }
 
 
@@ -166,12 +244,24 @@ def record_episode(
     """
     perturbed = config.perturbation_rad > 0 or config.start_pose_jitter_rad > 0
     perturb = perturbed and rng.uniform() < config.perturbed_fraction
+    # Drawn only when asked for, so recipes without local-skill episodes keep their random streams.
+    local = config.local_fraction > 0 and rng.uniform() < config.local_fraction
+    if local:
+        angle, radius = rng.uniform(0, 2 * np.pi), config.local_layout_shift_m * np.sqrt(rng.uniform())
+        shift = (float(radius * np.cos(angle)), float(radius * np.sin(angle)))
+        spec = replace(spec, layout_shift_m=shift)
     decay = float(np.exp(-1.0 / config.perturbation_ticks))
     offset = np.zeros(6)
     obs = driver.reset(spec)
     expert.reset()
     max_steps = config.max_steps or int(obs.extras.get("max_ticks", 200))
-    if perturb and config.start_pose_jitter_rad > 0:
+    if local:
+        angle, radius = rng.uniform(0, 2 * np.pi), config.local_start_xy_m * np.sqrt(rng.uniform())
+        height = rng.uniform(*config.local_start_height_m)
+        near = np.array([radius * np.cos(angle), radius * np.sin(angle), height])
+        obs = drive_near_pick(driver, obs, near, rng.uniform(-0.3, 0.3), config.local_start_ticks)
+        max_steps -= int(obs.extras.get("tick", config.local_start_ticks + 5))
+    elif perturb and config.start_pose_jitter_rad > 0:
         j = config.start_pose_jitter_rad
         start = obs.joint_positions_rad + rng.uniform(-j, j, size=6)
         limits = np.asarray(driver.joint_limits_rad)
@@ -233,6 +323,8 @@ def record_episode(
         action=np.asarray(actions, dtype=np.float32).reshape(-1, 7),
         success=bool(success_step is not None and final is not None and final.success),
         reason=reason,
+        layout_shift_m=spec.layout_shift_m,
+        local=local,
     )
 
 
@@ -243,17 +335,110 @@ def save_episode(record: EpisodeRecord, directory: Path) -> Path:
     return path
 
 
-def _read_index(directory: Path) -> dict[str, Any] | None:
-    path = directory / "index.json"
+def _read_index(directory: Path, name: str = "index.json") -> dict[str, Any] | None:
+    path = directory / name
     if not path.is_file():
         return None
     return json.loads(path.read_text())
 
 
-def _write_index(directory: Path, index: dict[str, Any]) -> None:
-    tmp = directory / "index.json.tmp"
+def _write_index(directory: Path, index: dict[str, Any], name: str = "index.json") -> None:
+    tmp = directory / (name + ".tmp")
     tmp.write_text(json.dumps(index, indent=1) + "\n")
-    tmp.replace(directory / "index.json")
+    tmp.replace(directory / name)
+
+
+def _shard_name(task: str) -> str:
+    """Where a worker process keeps the index of the one task it records (merged into index.json at the end)."""
+    return f"index.{task}.json"
+
+
+def _new_index(config: DemoRecordingConfig) -> dict[str, Any]:
+    return {
+        "format": FORMAT,
+        "settings": config.key(),
+        "fps": None,
+        "image_size_px": config.image_size_px,
+        "camera_names": list(config.camera_names),
+        "state_names": list(STATE_NAMES),
+        "action_names": list(ACTION_NAMES),
+        "episodes": [],
+        "failed": [],
+    }
+
+
+def _check_jitter(driver: Any, config: DemoRecordingConfig) -> None:
+    driver_jitter = getattr(getattr(driver, "config", None), "reset_jitter_m", None)
+    if driver_jitter is not None and driver_jitter != config.reset_jitter_m:
+        # The index would record one jitter while the scenes had another.
+        raise ValueError(
+            f"the driver resets with reset_jitter_m={driver_jitter} but the recording asks for "
+            f"{config.reset_jitter_m}; create the driver with the recording's jitter"
+        )
+
+
+def _record_task(
+    out: Path,
+    config: DemoRecordingConfig,
+    task: str,
+    driver: Any,
+    expert: Any,
+    index: dict[str, Any],
+    index_name: str,
+    progress: Callable[[int, str], None] | None,
+) -> None:
+    """Record `task` until it has `demos_per_task` kept episodes; `index` is rewritten after every episode."""
+    kept = [e for e in index["episodes"] if e["task"] == task and (out / e["file"]).is_file()]
+    tried = {e["seed"] for e in kept} | {f["seed"] for f in index["failed"] if f["task"] == task}
+    seed = config.first_seed
+    attempts = len(tried)
+    while len(kept) < config.demos_per_task:
+        if attempts >= config.max_attempts_per_task:
+            raise RuntimeError(
+                f"the expert succeeded on only {len(kept)} of {attempts} '{task}' episodes; "
+                f"raise max_attempts_per_task or fix the expert"
+            )
+        if seed in tried:
+            seed += 1
+            continue
+        rng = np.random.default_rng([seed, 7])
+        record = record_episode(driver, expert, EpisodeSpec(task, config.condition, seed), config, rng)
+        attempts += 1
+        if record.success:
+            save_episode(record, out)
+            entry = {
+                "file": record.file_name,
+                "task": task,
+                "condition": config.condition,
+                "seed": seed,
+                "instruction": record.instruction,
+                "num_frames": len(record.action),
+                "reason": record.reason,
+                **({"local": True, "layout_shift_m": list(record.layout_shift_m)} if record.local else {}),
+            }
+            index["episodes"].append(entry)
+            kept.append(entry)
+        else:
+            index["failed"].append({"task": task, "seed": seed, "reason": record.reason})
+        _write_index(out, index, index_name)
+        if progress is not None:
+            progress(len(index["episodes"]), f"{task} seed {seed}: {record.reason}")
+        seed += 1
+
+
+def _record_task_in_worker(
+    job: tuple[Path, DemoRecordingConfig, str, Callable[[], Any], Callable[[], Any], dict[str, Any]],
+) -> tuple[str, dict[str, Any]]:
+    """One worker process: record one task into its own index shard, return the shard."""
+    out, config, task, make_driver, make_expert, shard = job
+    driver, expert = make_driver(), make_expert()
+    _check_jitter(driver, config)
+    driver.connect()
+    try:
+        _record_task(out, config, task, driver, expert, shard, _shard_name(task), None)
+    finally:
+        driver.disconnect()
+    return task, shard
 
 
 def record_demonstrations(
@@ -262,81 +447,67 @@ def record_demonstrations(
     make_driver: Callable[[], Any],
     make_expert: Callable[[], Any],
     progress: Callable[[int, str], None] | None = None,
+    workers: int = 1,
 ) -> Path:
     """Record successful expert episodes into `directory`, reusing those already there with the same settings.
 
-    Failed expert episodes are run but not kept. `progress(kept_in_all, message)` is called after every
-    episode. Raises RuntimeError when a task cannot reach
-    `demos_per_task` successes within `max_attempts_per_task` seeds.
+    Failed expert episodes are run but not kept. With `workers` > 1 the tasks are recorded in that many
+    spawned processes (the factories must then be picklable: module-level functions or partials of them); each
+    keeps its task's progress in `index.<task>.json` until all are merged into index.json in task order, so
+    the result does not depend on the number of workers and an interrupted recording resumes either way.
+    `progress(kept_in_all, message)` is called after every episode (after every task with workers). Raises
+    RuntimeError when a task cannot reach `demos_per_task` successes within `max_attempts_per_task` seeds.
     """
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     index = _read_index(out)
     if index is None or index.get("format") != FORMAT or index.get("settings") != config.key():
-        index = {
-            "format": FORMAT,
-            "settings": config.key(),
-            "fps": None,
-            "image_size_px": config.image_size_px,
-            "camera_names": list(config.camera_names),
-            "state_names": list(STATE_NAMES),
-            "action_names": list(ACTION_NAMES),
-            "episodes": [],
-            "failed": [],
-        }
-    driver = make_driver()
-    expert = make_expert()
-    driver_jitter = getattr(getattr(driver, "config", None), "reset_jitter_m", None)
-    if driver_jitter is not None and driver_jitter != config.reset_jitter_m:
-        # The index would record one jitter while the scenes had another.
-        raise ValueError(
-            f"the driver resets with reset_jitter_m={driver_jitter} but the recording asks for "
-            f"{config.reset_jitter_m}; create the driver with the recording's jitter"
-        )
-    driver.connect()
-    index["fps"] = float(driver.control_rate_hz)
-    try:
+        index = _new_index(config)
+    # Shards a crashed multi-process recording left behind hold episodes the main index lacks.
+    for task in config.tasks:
+        shard = _read_index(out, _shard_name(task))
+        if shard is not None and shard.get("format") == FORMAT and shard.get("settings") == config.key():
+            known = {e["file"] for e in index["episodes"]}
+            index["episodes"] += [e for e in shard["episodes"] if e["file"] not in known]
+            index["failed"] += [f for f in shard["failed"] if f not in index["failed"]]
+    if workers <= 1:
+        driver = make_driver()
+        expert = make_expert()
+        _check_jitter(driver, config)
+        driver.connect()
+        index["fps"] = float(driver.control_rate_hz)
+        try:
+            for task in config.tasks:
+                _record_task(out, config, task, driver, expert, index, "index.json", progress)
+        finally:
+            driver.disconnect()
+    else:
+        import multiprocessing
+
+        jobs = []
         for task in config.tasks:
-            kept = [e for e in index["episodes"] if e["task"] == task and (out / e["file"]).is_file()]
-            tried = {e["seed"] for e in kept} | {f["seed"] for f in index["failed"] if f["task"] == task}
-            seed = config.first_seed
-            attempts = len(tried)
-            while len(kept) < config.demos_per_task:
-                if attempts >= config.max_attempts_per_task:
-                    raise RuntimeError(
-                        f"the expert succeeded on only {len(kept)} of {attempts} '{task}' episodes; "
-                        f"raise max_attempts_per_task or fix the expert"
-                    )
-                if seed in tried:
-                    seed += 1
-                    continue
-                rng = np.random.default_rng([seed, 7])
-                record = record_episode(
-                    driver, expert, EpisodeSpec(task, config.condition, seed), config, rng
-                )
-                attempts += 1
-                if record.success:
-                    save_episode(record, out)
-                    entry = {
-                        "file": record.file_name,
-                        "task": task,
-                        "condition": config.condition,
-                        "seed": seed,
-                        "instruction": record.instruction,
-                        "num_frames": len(record.action),
-                        "reason": record.reason,
-                    }
-                    index["episodes"].append(entry)
-                    kept.append(entry)
-                else:
-                    index["failed"].append({"task": task, "seed": seed, "reason": record.reason})
-                _write_index(out, index)
+            shard = _new_index(config)
+            shard["episodes"] = [e for e in index["episodes"] if e["task"] == task]
+            shard["failed"] = [f for f in index["failed"] if f["task"] == task]
+            jobs.append((out, config, task, make_driver, make_expert, shard))
+        shards: dict[str, dict[str, Any]] = {}
+        # Spawned, not forked: no MuJoCo or torch state inherited from the parent.
+        with multiprocessing.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for task, shard in pool.imap_unordered(_record_task_in_worker, jobs):
+                shards[task] = shard
                 if progress is not None:
-                    progress(len(index["episodes"]), f"{task} seed {seed}: {record.reason}")
-                seed += 1
-    finally:
+                    done = sum(len(s["episodes"]) for s in shards.values())
+                    progress(done, f"{task}: {len(shard['episodes'])} episodes")
+        index["episodes"] = [e for task in config.tasks for e in shards[task]["episodes"]]
+        index["failed"] = [f for task in config.tasks for f in shards[task]["failed"]]
+        driver = make_driver()
+        index["fps"] = float(driver.control_rate_hz)
         driver.disconnect()
+    order = {task: i for i, task in enumerate(config.tasks)}
+    index["episodes"].sort(key=lambda e: order.get(e["task"], len(order)))  # stable: seed order within a task
     _write_index(out, index)
+    for task in config.tasks:
+        (out / _shard_name(task)).unlink(missing_ok=True)
     return out
 
 

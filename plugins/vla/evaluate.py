@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from afi_bt.kinematics.piper_description import dh_tcp_position
+from afi_bt.plugins.vla.demos import drive_near_pick, pick_position
 from afi_bt.types import EpisodeSpec, FloatArray
 
 
@@ -45,40 +46,6 @@ def _tcp_position(obs: Any) -> FloatArray:
     )
 
 
-def pick_position(extras: dict[str, Any]) -> FloatArray | None:
-    """The position of the object to pick, where a simulator publishes its scene and object poses in `extras`."""
-    scene, poses = extras.get("scene"), extras.get("object_poses")
-    roles = getattr(scene, "roles", None)
-    if roles is None or poses is None or roles.get("pick") not in poses:
-        return None
-    return np.asarray(poses[roles["pick"]], dtype=float)[:3]
-
-
-def drive_above_pick(driver: Any, obs: Any, height_m: float, ticks: int = 20) -> Any:
-    """Move the arm (joint-interpolated over `ticks`) to a top-down pose `height_m` above the object to pick.
-
-    A probe of a policy's local competence: can it finish the task from near the object, where AFI's
-    waypoints bring it? It uses the simulator's privileged object poses and the expert's IK, so it only runs
-    on `sim_piper`. Returns the observation after the move.
-    """
-    from afi_bt.robots.sim_piper.expert import natural_yaw, reachable_pose, solve_ik, top_down
-
-    target = pick_position(obs.extras)
-    if target is None:
-        raise ValueError("drive_above_pick needs a simulator that publishes its scene and object poses")
-    above = target + np.array([0.0, 0.0, height_m])
-    start = np.asarray(obs.joint_positions_rad, dtype=float)
-    pose = reachable_pose(top_down(above, natural_yaw(above)), start)
-    goal, _ = solve_ik(pose, start)
-    for s in np.linspace(0.0, 1.0, ticks + 1)[1:]:
-        driver.send_action(start + s * (goal - start), float(obs.gripper_opening_m))
-        driver.wait_for_next_tick()
-    for _ in range(5):  # let the servos settle
-        driver.send_action(goal, float(obs.gripper_opening_m))
-        driver.wait_for_next_tick()
-    return driver.get_observation()
-
-
 def rollout(
     driver: Any,
     policy: Any,
@@ -94,14 +61,14 @@ def rollout(
     The episode ends after `max_steps` ticks (0: the driver's episode length, `extras["max_ticks"]`), or as
     soon as the driver's outcome reports success when `stop_on_success`. The sampling noise comes from a
     generator seeded by the episode seed. With `start_above_pick_m` > 0 the arm is first put that high above
-    the object to pick (`drive_above_pick`; those ticks count against `max_steps`).
+    the object to pick (`drive_near_pick`; those ticks count against `max_steps`).
     """
     rng = np.random.default_rng([spec.seed, 1])
     obs = driver.reset(spec)
     policy.reset()
     max_steps = max_steps or int(obs.extras.get("max_ticks", 200))
     if start_above_pick_m > 0:
-        obs = drive_above_pick(driver, obs, start_above_pick_m)
+        obs = drive_near_pick(driver, obs, np.array([0.0, 0.0, start_above_pick_m]))
         max_steps -= int(obs.extras.get("tick", 0))
     eef, target = [_tcp_position(obs)], []
     t0 = pick_position(obs.extras)

@@ -159,6 +159,7 @@ class SimPiper:
             episode.seed,
             jitter_m=self.config.reset_jitter_m,
             yaw_jitter_rad=self.config.reset_yaw_jitter_rad,
+            layout_shift_m=episode.layout_shift_m,
         )
         scene = self._compiled(spec)
         if self._scene is not scene or self._data is None:

@@ -152,11 +152,12 @@ def _at(xy: FloatArray, z: float) -> tuple[float, float, float]:
     return (float(xy[0]), float(xy[1]), float(z))
 
 
-def _place_carrot(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float) -> dict:
+def _place_carrot(
+    condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float, shift: FloatArray
+) -> dict:
     plate_xy = np.array([0.27, 0.12])
     pot_xy = np.array([0.29, -0.13])
-    if condition == "position":
-        plate_xy = plate_xy + np.array([0.06, 0.137])  # the carrot (and its plate) 15 cm from training
+    plate_xy = plate_xy + shift
     plate_xy = plate_xy + _jitter(rng, jitter_m)
     pot_xy = pot_xy + _jitter(rng, jitter_m)
     item_xy = plate_xy + _jitter(rng, jitter_m * 0.5)
@@ -185,12 +186,12 @@ def _place_carrot(condition: str, rng: np.random.Generator, jitter_m: float, yaw
     return {"objects": objects, "roles": {"pick": name, "goal": "pot"}, "instruction": instruction}
 
 
-def _remove_lid(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float) -> dict:
+def _remove_lid(
+    condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float, shift: FloatArray
+) -> dict:
     pot_xy = np.array([0.27, -0.13])
     platter_xy = np.array([0.30, 0.17])
-    if condition == "position":
-        pot_xy = pot_xy + np.array([0.04, -0.03])  # 5 cm
-    pot_xy = pot_xy + _jitter(rng, jitter_m)
+    pot_xy = pot_xy + shift + _jitter(rng, jitter_m)
     platter_xy = platter_xy + _jitter(rng, jitter_m)
     lid_xy = pot_xy + _jitter(rng, 0.002)
     lid_z = _POT["height"] + _LID["thickness"] / 2 + 0.001
@@ -235,14 +236,14 @@ def _remove_lid(condition: str, rng: np.random.Generator, jitter_m: float, yaw_j
     }
 
 
-def _slot_pen(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float) -> dict:
+def _slot_pen(
+    condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float, shift: FloatArray
+) -> dict:
     plate_xy = np.array([0.27, 0.13])
     # The holder stands a little further out than the other tasks' goals: the arm turns the pen upright with
     # its gripper horizontal, which needs the wrist about 0.2 m from the base axis.
     holder_xy = np.array([0.35, -0.12])
-    if condition == "position":
-        plate_xy = plate_xy + np.array([0.035, 0.035])  # 5 cm
-    plate_xy = plate_xy + _jitter(rng, jitter_m)
+    plate_xy = plate_xy + shift + _jitter(rng, jitter_m)
     holder_xy = holder_xy + _jitter(rng, jitter_m)
     pen_xy = plate_xy + _jitter(rng, jitter_m * 0.5)
     # The pen lies pointing away from the robot, the way a person puts it down in front of the arm.
@@ -277,12 +278,12 @@ def _slot_pen(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jit
     }
 
 
-def _stack_tape(condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float) -> dict:
+def _stack_tape(
+    condition: str, rng: np.random.Generator, jitter_m: float, yaw_jitter: float, shift: FloatArray
+) -> dict:
     brown_xy = np.array([0.28, 0.12])
     grey_xy = np.array([0.30, -0.08])
-    if condition == "position":
-        area_shift = np.array([0.03, -0.04])  # the whole tape area, 5 cm
-        brown_xy, grey_xy = brown_xy + area_shift, grey_xy + area_shift
+    brown_xy, grey_xy = brown_xy + shift, grey_xy + shift  # the whole tape area moves
     brown_xy = brown_xy + _jitter(rng, jitter_m)
     grey_xy = grey_xy + _jitter(rng, jitter_m)
     brown_dims = _WIDE_TAPE if condition == "task" else _TAPE
@@ -314,7 +315,16 @@ def _stack_tape(condition: str, rng: np.random.Generator, jitter_m: float, yaw_j
     }
 
 
-_BUILDERS: dict[str, Callable[[str, np.random.Generator, float, float], dict]] = {
+#: How far the position condition moves each task's pick area (the paper's shifts: 15 cm for the carrot and its
+#: plate, 5 cm for the pot with its lid, the pen's plate and the whole tape area).
+POSITION_SHIFT_M = {
+    "place_carrot": (0.06, 0.137),
+    "remove_lid": (0.04, -0.03),
+    "slot_pen": (0.035, 0.035),
+    "stack_tape": (0.03, -0.04),
+}
+
+_BUILDERS: dict[str, Callable[[str, np.random.Generator, float, float, FloatArray], dict]] = {
     "place_carrot": _place_carrot,
     "remove_lid": _remove_lid,
     "slot_pen": _slot_pen,
@@ -323,7 +333,12 @@ _BUILDERS: dict[str, Callable[[str, np.random.Generator, float, float], dict]] =
 
 
 def build_scene_spec(
-    task: str, condition: str = "id", seed: int = 0, jitter_m: float = 0.01, yaw_jitter_rad: float = 0.15
+    task: str,
+    condition: str = "id",
+    seed: int = 0,
+    jitter_m: float = 0.01,
+    yaw_jitter_rad: float = 0.15,
+    layout_shift_m: tuple[float, float] = (0.0, 0.0),
 ) -> SceneSpec:
     """The scene of one episode: reproducible from (task, condition, seed).
 
@@ -333,6 +348,8 @@ def build_scene_spec(
         seed: the episode seed; it jitters object positions by up to `jitter_m` and yaws by `yaw_jitter_rad`.
         jitter_m: reset jitter of positions (the paper's human resets; 0 gives the nominal scene).
         yaw_jitter_rad: reset jitter of object yaws.
+        layout_shift_m: a further (x, y) move of the objects the position condition moves (`POSITION_SHIFT_M`),
+            on top of the condition's own; recordings use it to vary where the task is laid out.
 
     Raises:
         ValueError: an unknown task or condition (the message lists the valid ones).
@@ -343,7 +360,10 @@ def build_scene_spec(
         raise ValueError(f"unknown condition '{condition}'; valid conditions: {', '.join(CONDITIONS)}")
     # One stream per (task, condition, seed), independent of the order episodes are built in.
     rng = np.random.default_rng([TASKS.index(task), CONDITIONS.index(condition), int(seed)])
-    parts = _BUILDERS[task](condition, rng, jitter_m, yaw_jitter_rad)
+    shift = np.asarray(layout_shift_m, dtype=float).reshape(2)
+    if condition == "position":
+        shift = shift + np.asarray(POSITION_SHIFT_M[task])
+    parts = _BUILDERS[task](condition, rng, jitter_m, yaw_jitter_rad, shift)
     return SceneSpec(
         task=task,
         condition=condition,

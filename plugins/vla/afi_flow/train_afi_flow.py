@@ -10,6 +10,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -188,7 +189,26 @@ RECORDING_OPTIONS = {
     "perturbation_rad": "DART-style joint-target noise while recording (the clean expert targets are the labels), rad",
     "start_pose_jitter_rad": "in perturbed demonstrations, start from a pose this far (per joint, uniform) from home, rad",
     "perturbed_fraction": "share of demonstrations that are perturbed (start pose and joint-target noise)",
+    "local_fraction": "share of local-skill demonstrations: the pick area laid out elsewhere, the arm started near the object",
+    "local_layout_shift_m": "radius of the layout shifts of local-skill demonstrations, m",
 }
+
+
+def make_recording_driver(reset_jitter_m: float) -> Any:
+    """The simulated Piper as demonstrations are recorded: RGB only, the recording's reset jitter."""
+    from afi_bt.registry import default_registry
+
+    return default_registry().create(
+        "robot",
+        "sim_piper",
+        {"front_depth": False, "front_segmentation": False, "reset_jitter_m": reset_jitter_m},
+    )
+
+
+def make_recording_expert() -> Any:
+    from afi_bt.registry import default_registry
+
+    return default_registry().create("vla", "sim_expert", {})
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -213,7 +233,10 @@ def _build_parser() -> argparse.ArgumentParser:
             default=getattr(DemoRecordingConfig, name),
             help=help_text,
         )
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=2, help="torch threads for training")
+    parser.add_argument(
+        "--record-workers", type=int, default=2, help="processes recording demonstrations (one task each)"
+    )
     parser.add_argument("--chunk-length", type=int, default=AfiFlowConfig.chunk_length)
     parser.add_argument("--n-action-steps", type=int, default=AfiFlowConfig.n_action_steps)
     parser.add_argument("--image-size", type=int, default=AfiFlowConfig.image_size_px)
@@ -251,9 +274,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         camera_names=model_config.camera_names,
         **{name: getattr(args, name) for name in RECORDING_OPTIONS},
     )
-    from afi_bt.registry import default_registry
-
-    registry = default_registry()
     started = time.perf_counter()
     show = not args.no_progress
     progress = None
@@ -272,17 +292,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     record_demonstrations(
         demos_dir,
         record_config,
-        lambda: registry.create(
-            "robot",
-            "sim_piper",
-            {
-                "front_depth": False,
-                "front_segmentation": False,
-                "reset_jitter_m": record_config.reset_jitter_m,
-            },
-        ),
-        lambda: registry.create("vla", "sim_expert", {}),
+        partial(make_recording_driver, record_config.reset_jitter_m),
+        make_recording_expert,
         progress=progress,
+        workers=args.record_workers,
     )
     if show:
         bar.close()
