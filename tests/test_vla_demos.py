@@ -202,3 +202,11 @@ def test_an_interrupted_worker_recording_resumes_from_its_shards(tmp_path: Path)
     assert json.loads((tmp_path / "index.json").read_text())["episodes"] == index["episodes"]
     assert all(not r.sent for r in robots)  # nothing recorded again
     assert {p.name: p.stat().st_mtime_ns for p in tmp_path.glob("*.npz")} == stamps
+
+
+def test_attempts_scale_with_the_episodes_wanted() -> None:
+    # Local-skill episodes fail more often (a start near the pen can knock it away); 200 fixed was too few for 160.
+    assert DemoRecordingConfig(demos_per_task=160).max_attempts_per_task == 480
+    assert DemoRecordingConfig(demos_per_task=5, max_attempts_per_task=7).max_attempts_per_task == 7
+    with pytest.raises(ValueError, match="max_attempts_per_task"):
+        DemoRecordingConfig(demos_per_task=5, max_attempts_per_task=4)

@@ -115,7 +115,7 @@ class DemoRecordingConfig:
         demos_per_task: successful episodes to keep per task.
         condition: the scene condition; "id" (in distribution: the seed only adds the small reset jitter).
         first_seed: seeds run first_seed, first_seed + 1, ... until enough episodes succeed.
-        max_attempts_per_task: give up on a task after this many episodes.
+        max_attempts_per_task: give up on a task after this many episodes; 0 = three times `demos_per_task`.
         image_size_px: stored image side (square, area-resized).
         camera_names: cameras to store.
         max_steps: control ticks before an episode is cut off; 0 = the driver's episode length
@@ -150,7 +150,7 @@ class DemoRecordingConfig:
     demos_per_task: int = 60
     condition: str = "id"
     first_seed: int = 0
-    max_attempts_per_task: int = 200
+    max_attempts_per_task: int = 0
     image_size_px: int = 64
     camera_names: tuple[str, ...] = ("front", "wrist")
     max_steps: int = 0
@@ -174,6 +174,7 @@ class DemoRecordingConfig:
         self.camera_names = tuple(self.camera_names)
         if self.demos_per_task < 1:
             raise ValueError(f"demos_per_task must be >= 1, got {self.demos_per_task}")
+        self.max_attempts_per_task = self.max_attempts_per_task or 3 * self.demos_per_task
         if self.max_attempts_per_task < self.demos_per_task:
             raise ValueError("max_attempts_per_task must be >= demos_per_task")
         if self.image_size_px < 16:
