@@ -277,3 +277,17 @@ def test_shipped_checkpoint_returns_finite_chunks() -> None:
     chunks = policy.sample_chunks(obs, 8, 1.5, np.random.default_rng(0))
     assert chunks.shape == (8, policy.chunk_length, 7)
     assert np.isfinite(chunks).all()
+
+
+def test_training_command_records_in_two_processes_and_writes_a_checkpoint(tmp_path: Path) -> None:
+    from afi_bt.plugins.vla.afi_flow.train_afi_flow import main
+
+    out = tmp_path / "ckpt"
+    args = ["--out", str(out), "--tasks", "stack_tape", "remove_lid", "--demos-per-task", "1", "--steps", "3"]
+    args += ["--batch-size", "4", "--image-size", "32", "--threads", "1", "--record-workers", "2"]
+    assert main([*args, "--local-fraction", "0.5", "--no-progress"]) == 0
+    info = json.loads((out / "train_info.json").read_text())
+    assert (info["episodes"], info["tasks"]) == (2, ["remove_lid", "stack_tape"])
+    index = json.loads((out / "demos" / "index.json").read_text())
+    assert index["settings"]["local_fraction"] == 0.5
+    assert from_pretrained(out).config.image_size_px == 32
