@@ -18,8 +18,10 @@ tree:
       - behaviour: TrapMonitor
         params: {window_s: 1.5, eps_stuck_m: 0.03, eps_far_m: 0.15, eps_joint_rad: 0.15, max_interventions: 3}
       - behaviour: Rollback
+      # The rollback point lies on the memorised path, up to 0.2 m from an object shifted 15 cm; with r = 0.15 the
+      # waypoints stayed 7-10 cm short of the carrot (dev seeds 110-129: 3/20 at 0.15 m, 10/20 at 0.2 m).
       - behaviour: SampleWaypoints
-        params: {count: 10, radius_m: 0.15}
+        params: {count: 10, radius_m: 0.2}
       - behaviour: ProbeVLA
         # The paper probes pi0 at noise 1.5; the small default policy then proposes out-of-limit wrist targets
         # in 59% of its chunks even in distribution (measured), so it is probed at its training noise.

@@ -23,7 +23,7 @@ tree:
                     params: {at_step: 30}
                   - behaviour: Rollback
                   - behaviour: SampleWaypoints
-                    params: {count: 10, radius_m: 0.15}
+                    params: {count: 10, radius_m: 0.2}
                   - behaviour: ProbeVLA
                     params: {vlas: [vla], num_samples: 8, noise_std: 1.0}
                   - behaviour: Score
