@@ -368,7 +368,9 @@ def _new_index(config: DemoRecordingConfig) -> dict[str, Any]:
     }
 
 
-def _check_jitter(driver: Any, config: DemoRecordingConfig) -> None:
+def _connected_driver(make_driver: Callable[[], Any], config: DemoRecordingConfig) -> Any:
+    """A new driver, connected, once it is known to reset with the recording's jitter."""
+    driver = make_driver()
     driver_jitter = getattr(getattr(driver, "config", None), "reset_jitter_m", None)
     if driver_jitter is not None and driver_jitter != config.reset_jitter_m:
         # The index would record one jitter while the scenes had another.
@@ -376,6 +378,8 @@ def _check_jitter(driver: Any, config: DemoRecordingConfig) -> None:
             f"the driver resets with reset_jitter_m={driver_jitter} but the recording asks for "
             f"{config.reset_jitter_m}; create the driver with the recording's jitter"
         )
+    driver.connect()
+    return driver
 
 
 def _record_task(
@@ -432,9 +436,8 @@ def _record_task_in_worker(
 ) -> tuple[str, dict[str, Any]]:
     """One worker process: record one task into its own index shard, return the shard."""
     out, config, task, make_driver, make_expert, shard = job
-    driver, expert = make_driver(), make_expert()
-    _check_jitter(driver, config)
-    driver.connect()
+    driver, expert = _connected_driver(make_driver, config), make_expert()
+    shard["fps"] = float(driver.control_rate_hz)
     try:
         _record_task(out, config, task, driver, expert, shard, _shard_name(task), None)
     finally:
@@ -472,10 +475,7 @@ def record_demonstrations(
             index["episodes"] += [e for e in shard["episodes"] if e["file"] not in known]
             index["failed"] += [f for f in shard["failed"] if f not in index["failed"]]
     if workers <= 1:
-        driver = make_driver()
-        expert = make_expert()
-        _check_jitter(driver, config)
-        driver.connect()
+        driver, expert = _connected_driver(make_driver, config), make_expert()
         index["fps"] = float(driver.control_rate_hz)
         try:
             for task in config.tasks:
@@ -501,9 +501,7 @@ def record_demonstrations(
                     progress(done, f"{task}: {len(shard['episodes'])} episodes")
         index["episodes"] = [e for task in config.tasks for e in shards[task]["episodes"]]
         index["failed"] = [f for task in config.tasks for f in shards[task]["failed"]]
-        driver = make_driver()
-        index["fps"] = float(driver.control_rate_hz)
-        driver.disconnect()
+        index["fps"] = shards[config.tasks[0]]["fps"]
     order = {task: i for i, task in enumerate(config.tasks)}
     index["episodes"].sort(key=lambda e: order.get(e["task"], len(order)))  # stable: seed order within a task
     _write_index(out, index)
