@@ -58,6 +58,10 @@ def pick_position(extras: dict[str, Any]) -> FloatArray | None:
     return np.asarray(poses[roles["pick"]], dtype=float)[:3]
 
 
+#: Ticks `drive_near_pick` holds the goal after the move, so the servos settle.
+NEAR_PICK_SETTLE_TICKS = 5
+
+
 def drive_near_pick(
     driver: Any, obs: Observation, offset_m: FloatArray, yaw_offset_rad: float = 0.0, ticks: int = 20
 ) -> Observation:
@@ -79,7 +83,7 @@ def drive_near_pick(
     for s in np.linspace(0.0, 1.0, ticks + 1)[1:]:
         driver.send_action(start + s * (goal - start), float(obs.gripper_opening_m))
         driver.wait_for_next_tick()
-    for _ in range(5):  # let the servos settle
+    for _ in range(NEAR_PICK_SETTLE_TICKS):
         driver.send_action(goal, float(obs.gripper_opening_m))
         driver.wait_for_next_tick()
     return driver.get_observation()
@@ -233,6 +237,12 @@ class DemoRecordingConfig:
         }
 
 
+def _uniform_in_disc(rng: np.random.Generator, radius_m: float) -> tuple[float, float]:
+    """A point drawn uniformly in the disc of `radius_m` (the square root makes the density uniform in area)."""
+    angle, radius = rng.uniform(0, 2 * np.pi), radius_m * np.sqrt(rng.uniform())
+    return float(radius * np.cos(angle)), float(radius * np.sin(angle))
+
+
 def record_episode(
     driver: Any, expert: Any, spec: EpisodeSpec, config: DemoRecordingConfig, rng: np.random.Generator
 ) -> EpisodeRecord:
@@ -248,20 +258,18 @@ def record_episode(
     # Drawn only when asked for, so recipes without local-skill episodes keep their random streams.
     local = config.local_fraction > 0 and rng.uniform() < config.local_fraction
     if local:
-        angle, radius = rng.uniform(0, 2 * np.pi), config.local_layout_shift_m * np.sqrt(rng.uniform())
-        shift = (float(radius * np.cos(angle)), float(radius * np.sin(angle)))
-        spec = replace(spec, layout_shift_m=shift)
+        spec = replace(spec, layout_shift_m=_uniform_in_disc(rng, config.local_layout_shift_m))
     decay = float(np.exp(-1.0 / config.perturbation_ticks))
     offset = np.zeros(6)
     obs = driver.reset(spec)
     expert.reset()
     max_steps = config.max_steps or int(obs.extras.get("max_ticks", 200))
     if local:
-        angle, radius = rng.uniform(0, 2 * np.pi), config.local_start_xy_m * np.sqrt(rng.uniform())
-        height = rng.uniform(*config.local_start_height_m)
-        near = np.array([radius * np.cos(angle), radius * np.sin(angle), height])
+        near = np.array(
+            [*_uniform_in_disc(rng, config.local_start_xy_m), rng.uniform(*config.local_start_height_m)]
+        )
         obs = drive_near_pick(driver, obs, near, rng.uniform(-0.3, 0.3), config.local_start_ticks)
-        max_steps -= int(obs.extras.get("tick", config.local_start_ticks + 5))
+        max_steps -= config.local_start_ticks + NEAR_PICK_SETTLE_TICKS
     elif perturb and config.start_pose_jitter_rad > 0:
         j = config.start_pose_jitter_rad
         start = obs.joint_positions_rad + rng.uniform(-j, j, size=6)
