@@ -28,6 +28,7 @@ from afi_bt.kinematics.piper_description import PIPER_HOME_RAD
 from afi_bt.kinematics.piper_kinematics import PiperKinematics
 from afi_bt.saf.field import AffordanceField
 from afi_bt.saf.grid import VoxelGrid
+from afi_bt.saf.scene import SceneGeometry
 from afi_bt.testing.doubles import DoubleDecomposer, DoubleRobot, DoubleVLA, DoubleVLAConfig
 from afi_bt.types import EpisodeSpec, Observation
 
@@ -103,6 +104,31 @@ def test_stage_tracker_advances_on_grasp_then_release():
     assert get("stage_index") == 2 and get("stage") is None
 
 
+def _grip(tracker: StageTracker, command_m: float, opening_m: float) -> None:
+    put("last_action", np.append(PIPER_HOME_RAD, command_m))
+    put("observation", observation(gripper=opening_m))
+    for _ in range(5):
+        tick(tracker)
+
+
+def test_stage_tracker_reads_a_release_away_from_the_place_target_as_a_drop():
+    params = StageTracker.Params(release_radius_m=0.1)
+    tracker = StageTracker("stages", params, context=context(decomposer=DoubleDecomposer()))
+    put("observation", observation())
+    put("last_action", np.append(PIPER_HOME_RAD, 0.07))
+    tick(tracker)
+    _grip(tracker, 0.0, 0.02)
+    assert get("stage_index") == 1
+    put("eef_position_m", np.array([0.3, 0.0, 0.1]))
+    put("target_centroid_m", np.array([0.3, 0.25, 0.05]))  # the place target, 0.25 m away
+    _grip(tracker, 0.07, 0.06)
+    assert get("stage_index") == 0 and "dropped" in tracker.feedback_message  # pick it up again
+    _grip(tracker, 0.0, 0.02)
+    put("target_centroid_m", np.array([0.3, 0.05, 0.05]))  # now over the place target
+    _grip(tracker, 0.07, 0.06)
+    assert get("stage_index") == 2
+
+
 def test_stage_tracker_ignores_a_grasp_that_closed_on_nothing():
     tracker = StageTracker("stages", context=context(decomposer=DoubleDecomposer()))
     put("observation", observation(gripper=0.0))
@@ -139,6 +165,18 @@ def test_trap_monitor_with_eps_joint_reads_turning_joints_as_work_not_a_trap():
     assert get("trap").joint_motion_rad == pytest.approx(0.1)
     lenient = TrapMonitor("trap", TrapMonitorParams(window_s=1.0, eps_joint_rad=0.5))
     assert tick(lenient) == Status.SUCCESS
+
+
+def test_trap_monitor_is_quiet_once_every_stage_is_done():
+    monitor = TrapMonitor("trap", TrapMonitorParams(window_s=1.0))
+    put("eef_history", _history([[0.3, 0.0, 0.2]] * 15))
+    put("target_centroid_m", np.array([0.3, 0.3, 0.05]))  # stuck and far from the last stage's target
+    put("stages", DoubleDecomposer().decompose("pick it, place it"))
+    put("stage_index", 2)
+    assert tick(monitor) == Status.FAILURE and "all stages done" in monitor.feedback_message
+    put("stages", None)  # no stage tracking in the tree: the dual criterion alone decides
+    put("stage_index", None)
+    assert tick(monitor) == Status.SUCCESS
 
 
 def test_trap_monitor_respects_max_interventions():
@@ -207,6 +245,22 @@ def test_sample_waypoints_keeps_reachable_low_cost_points_near_the_centre():
     assert 1 <= len(plan.positions_m) <= 10
     assert np.all(np.linalg.norm(plan.positions_m - centre, axis=1) <= 0.12 + 1e-9)
     np.testing.assert_allclose(KIN.forward_positions(plan.joints_rad), plan.positions_m, atol=0.006)
+
+
+def test_sample_waypoints_stay_the_clearance_above_the_target():
+    centre = KIN.forward_positions(PIPER_HOME_RAD)
+    target = centre + np.array([0.0, 0.05, -0.1])
+    put("saf", bowl_field(target))  # the cheapest points lie on the object itself
+    put("rollback_point_m", centre)
+    put("observation", observation())
+    put("scene", SceneGeometry(np.zeros((0, 3)), target + np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.02]])))
+    params = SampleWaypoints.Params(clearance_above_target_m=0.03)
+    assert tick(SampleWaypoints("waypoints", params, context=context())) == Status.SUCCESS
+    plan: WaypointPlan = get("waypoints")
+    assert np.all(plan.positions_m[:, 2] >= target[2] + 0.02 + 0.03)  # above the highest target point
+    put("scene", None)  # no target seen: only z_min_m holds
+    assert tick(SampleWaypoints("waypoints", params, context=context())) == Status.SUCCESS
+    assert np.min(get("waypoints").positions_m[:, 2]) < target[2] + 0.05
 
 
 def test_sample_waypoints_centre_can_be_remapped_to_the_eef():

@@ -16,6 +16,9 @@ tree:
     name: Sense
     children:
       - behaviour: ObserveState
+      # A release more than 0.1 m from the place target is a drop (the policy lets go to grasp again):
+      # the stage goes back to the pick, so the field and the trap monitor follow the object again.
       - behaviour: StageTracker
+        params: {release_radius_m: 0.1}
       - behaviour: UpdateSAF
         params: {rate_hz: 2.0, resolution: 64, smoothing_sigma_vox: 2.0, subfields: {target: 1.0, obstacles: 0.5, avoid: 1.0}}

@@ -163,6 +163,9 @@ class SampleWaypointsParams:
         min_separation_m: waypoints closer than this to a better one are skipped, so they do not collapse.
         num_candidates: random points of the neighbourhood evaluated on the field.
         z_min_m: no waypoint below this height (clear of the table).
+        clearance_above_target_m: no waypoint lower than this above the highest point of the stage's target,
+            so the fingers neither rest on the object nor get caught on it on the way between waypoints, and
+            the policy is probed from above the object, where its local skill starts; None: `z_min_m` only.
         keep_tool_axis: solve each waypoint with the tool pointing as it does now, so the policy is probed from
             the kind of wrist pose it was trained on (position-only IK may twist the wrist into poses it never
             saw).
@@ -174,6 +177,7 @@ class SampleWaypointsParams:
     min_separation_m: float = 0.025
     num_candidates: int = 2000
     z_min_m: float = 0.05
+    clearance_above_target_m: float | None = None
     keep_tool_axis: bool = True
 
     def __post_init__(self) -> None:
@@ -183,6 +187,8 @@ class SampleWaypointsParams:
             raise ValueError("radius_m must be positive and min_separation_m >= 0")
         if self.num_candidates < self.count:
             raise ValueError("num_candidates must be at least count")
+        if self.clearance_above_target_m is not None and self.clearance_above_target_m < 0:
+            raise ValueError(f"clearance_above_target_m must be >= 0 m, got {self.clearance_above_target_m}")
 
 
 class SampleWaypoints(AFIBehaviour):
@@ -196,6 +202,7 @@ class SampleWaypoints(AFIBehaviour):
         "saf": "AffordanceField",
         "centre_m": "(3,) centre of the search (the rollback point; remap to eef_position_m without rollback)",
         "observation": "latest Observation",
+        "scene": "the SceneGeometry of the field (its target points set the clearance floor)",
     }
     WRITES = {"waypoints": "WaypointPlan"}
     DEFAULT_KEYS = {"centre_m": "rollback_point_m"}
@@ -207,9 +214,10 @@ class SampleWaypoints(AFIBehaviour):
             self.say("need a SAF, a centre and an observation to sample waypoints")
             return Status.FAILURE
         p = self.params
+        z_floor = self._floor_m()
         sampled = sample_waypoints(
             field, np.asarray(centre), p.radius_m, p.count, self.context.rng,
-            min_separation_m=p.min_separation_m, num_candidates=p.num_candidates, z_min_m=p.z_min_m,
+            min_separation_m=p.min_separation_m, num_candidates=p.num_candidates, z_min_m=z_floor,
         )  # fmt: skip
         kinematics = self.context.plugin(p.kinematics, "kinematics")
         seed = np.asarray(observation.joint_positions_rad, dtype=float)
@@ -223,7 +231,10 @@ class SampleWaypoints(AFIBehaviour):
             else:
                 unreachable += 1
         if not keep:
-            self.say(f"none of {len(sampled.positions_m)} waypoints within {p.radius_m} m is reachable")
+            self.say(
+                f"none of {len(sampled.positions_m)} waypoints within {p.radius_m} m above z {z_floor:.3f} m "
+                "is reachable"
+            )
             return Status.FAILURE
         plan = WaypointPlan(sampled.positions_m[keep], sampled.costs[keep], np.array(joints))
         self.bb.waypoints = plan
@@ -235,6 +246,15 @@ class SampleWaypoints(AFIBehaviour):
             self.name, "waypoints", self.feedback_message, positions_m=plan.positions_m.tolist()
         )
         return Status.SUCCESS
+
+    def _floor_m(self) -> float:
+        """The lowest waypoint height: `z_min_m`, raised to clear the target's top when a clearance is set."""
+        p = self.params
+        scene = self.read("scene")
+        if p.clearance_above_target_m is None or scene is None or len(scene.target_points_m) == 0:
+            return p.z_min_m
+        top = float(np.max(scene.target_points_m[:, 2]))
+        return max(p.z_min_m, top + p.clearance_above_target_m)
 
 
 @dataclass

@@ -72,6 +72,9 @@ class StageTrackerParams:
         open_command_m: a gripper command above this is an "open" command.
         holding_min_opening_m: measured opening above which closed fingers hold something (not each other).
         confirm_ticks: ticks a gripper event must persist before the stage changes.
+        release_radius_m: a release ends a stage only this close (horizontally) to the stage target's centroid;
+            farther away the object was dropped, and the tracker goes back to the stage that grasped it, so the
+            field attracts to the object again. None: every release ends its stage.
     """
 
     decomposer: str = plugin_ref("decomposer", "decomposer")
@@ -79,12 +82,15 @@ class StageTrackerParams:
     open_command_m: float = 0.03
     holding_min_opening_m: float = 0.006
     confirm_ticks: int = 5
+    release_radius_m: float | None = None
 
     def __post_init__(self) -> None:
         if not 0 <= self.closed_command_m < self.open_command_m:
             raise ValueError("closed_command_m must be below open_command_m (both in metres, >= 0)")
         if self.confirm_ticks < 1:
             raise ValueError(f"confirm_ticks must be at least 1, got {self.confirm_ticks}")
+        if self.release_radius_m is not None and not self.release_radius_m > 0:
+            raise ValueError(f"release_radius_m must be > 0 m (or null), got {self.release_radius_m}")
 
 
 class StageTracker(AFIBehaviour):
@@ -94,7 +100,12 @@ class StageTracker(AFIBehaviour):
     """
 
     Params = StageTrackerParams
-    READS = {"observation": "latest Observation", "last_action": "(7,) action the runner last sent"}
+    READS = {
+        "observation": "latest Observation",
+        "last_action": "(7,) action the runner last sent",
+        "eef_position_m": "(3,) EEF position (where a release happened)",
+        "target_centroid_m": "(3,) centroid of the stage target, from the last SAF build",
+    }
     WRITES = {
         "stages": "list[Stage] from the decomposer",
         "stage_index": "index of the current stage (== len(stages) when all are done)",
@@ -133,7 +144,15 @@ class StageTracker(AFIBehaviour):
             return Status.SUCCESS
         stage = stages[index]
         event = self._gripper_event(observation)
-        if event is not None and event == stage.done_when:
+        if event == "released" and stage.done_when == "released" and index > 0 and self._dropped():
+            index -= 1
+            self.bb.stage_index, self.bb.stage = index, stages[index]
+            self.context.emit(
+                self.name, "stage", f"dropped away from '{stage.target}'; back to {stages[index].name}",
+                stage_index=index,
+            )  # fmt: skip
+            self.say(f"released away from '{stage.target}': dropped; back to {stages[index].name}")
+        elif event is not None and event == stage.done_when:
             index += 1
             self.bb.stage_index = index
             self.bb.stage = stages[index] if index < len(stages) else None
@@ -147,6 +166,15 @@ class StageTracker(AFIBehaviour):
                 f"stage {index + 1}/{len(stages)} {stage.name}: target '{stage.target}', ends when {stage.done_when}"
             )
         return Status.SUCCESS
+
+    def _dropped(self) -> bool:
+        """A release farther than `release_radius_m` (horizontally) from the stage target's centroid."""
+        radius = self.params.release_radius_m
+        eef, centroid = self.read("eef_position_m"), self.read("target_centroid_m")
+        if radius is None or eef is None or centroid is None:
+            return False
+        offset = np.asarray(eef, dtype=float)[:2] - np.asarray(centroid, dtype=float)[:2]
+        return bool(np.hypot(*offset) > radius)
 
     def _gripper_event(self, observation: Observation) -> str | None:
         """'grasped' when closed fingers stay apart on an object, 'released' when they open after holding."""

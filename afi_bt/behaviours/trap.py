@@ -55,6 +55,7 @@ class TrapMonitor(AFIBehaviour):
         "target_centroid_m": "(3,) stage target centroid from the SAF",
         "intervention_count": "interventions so far this episode",
         "stage_index": "index of the current stage (the window restarts when it changes)",
+        "stages": "the task's stages (no trap once all are done: nothing is left to steer toward)",
     }
     WRITES = {"trap": "the last TrapCheck", "intervention_count": "interventions so far this episode"}
 
@@ -76,8 +77,11 @@ class TrapMonitor(AFIBehaviour):
         if count >= self.params.max_interventions:
             self.say(f"{count} interventions already (max {self.params.max_interventions}): VLA left alone")
             return Status.FAILURE
+        stage_index, stages = self.read("stage_index"), self.read("stages")
+        if stages is not None and stage_index is not None and stage_index >= len(stages):
+            self.say("all stages done: no target left to be trapped away from")
+            return Status.FAILURE
         times, positions, joints = history.arrays()
-        stage_index = self.read("stage_index")
         if stage_index != self._stage_index:
             self._stage_index, self._stage_start_s = stage_index, float(times[-1])
         in_stage = times >= self._stage_start_s
