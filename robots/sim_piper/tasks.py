@@ -420,11 +420,13 @@ def object_mjcf(obj: ObjectSpec) -> str:
         col += f' density="{obj.density_kg_m3}"'
     geoms: list[str] = []
     if obj.shape == "capsule":
-        # Long axis along the body x; condim 4 so that a pinched capsule does not spin about the pinch axis.
+        # Long axis along the body x; condim 6: torsional friction, so that a pinched capsule does not spin about
+        # the pinch axis, and rolling friction, so that a knocked carrot or pen stops within centimetres as a real
+        # one does instead of rolling on off the table (a frictionless-rolling capsule kept its speed for metres).
         hl = d["half_length"]
         geoms.append(
             f'<geom name="{b}_0" type="capsule" fromto="{fmt([-hl, 0, 0, hl, 0, 0])}" '
-            f'size="{d["radius"]}" condim="4" friction="1 0.01 0.0001" {col}/>'
+            f'size="{d["radius"]}" condim="6" friction="1 0.01 0.001" {col}/>'
         )
         if obj.name == "carrot":
             geoms.append(
