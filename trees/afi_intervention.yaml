@@ -30,5 +30,8 @@ tree:
         # A free move between waypoints takes under 1 s; a blocked one is given up after 2.5 s, not 6.
         params: {vlas: [vla], num_samples: 8, noise_std: 1.0, timeout_s: 2.5}
       - behaviour: Score
+      # The winner runs for 8 steps, as many as ExecuteVLA runs of the policy's own chunks before it replans;
+      # longer open-loop runs closed the gripper above the lid (dev seeds 100-129, position, carrot + lid:
+      # 8 steps 39/60, 12 steps 30/60, 16 steps 29/60, 20 steps 29/60).
       - behaviour: Commit
-        params: {execute_steps: 16}
+        params: {execute_steps: 8}

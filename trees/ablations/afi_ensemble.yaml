@@ -31,6 +31,6 @@ tree:
                     params: {vlas: [vla, vla_b], num_samples: 4, noise_std: 1.0, timeout_s: 2.5}
                   - behaviour: Score
                   - behaviour: Commit
-                    params: {execute_steps: 16}
+                    params: {execute_steps: 8}
             - behaviour: ExecuteVLA
               params: {vla: vla, n_action_steps: 8}

@@ -28,6 +28,6 @@ tree:
                     params: {vlas: [vla], num_samples: 8, noise_std: 1.0, timeout_s: 2.5}
                   - behaviour: Score
                   - behaviour: Commit
-                    params: {execute_steps: 16}
+                    params: {execute_steps: 8}
             - behaviour: ExecuteVLA
               params: {vla: vla, n_action_steps: 8}
