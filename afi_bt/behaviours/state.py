@@ -96,6 +96,9 @@ class StageTrackerParams:
 class StageTracker(AFIBehaviour):
     """Follow the task's stages (pick carrot -> place in pot) from gripper events, so the SAF follows the stage.
 
+    With `release_radius_m`, a release away from the place target is a drop and sends the tracker back to the
+    stage that grasped the object.
+
     SUCCESS every tick once the instruction is decomposed; FAILURE if it cannot be decomposed.
     """
 
@@ -144,13 +147,12 @@ class StageTracker(AFIBehaviour):
             return Status.SUCCESS
         stage = stages[index]
         event = self._gripper_event(observation)
-        if event == "released" and stage.done_when == "released" and index > 0 and self._dropped():
+        regrasp = index > 0 and stages[index - 1].done_when == "grasped"
+        if event == "released" and stage.done_when == "released" and regrasp and self._dropped():
             index -= 1
             self.bb.stage_index, self.bb.stage = index, stages[index]
-            self.context.emit(
-                self.name, "stage", f"dropped away from '{stage.target}'; back to {stages[index].name}",
-                stage_index=index,
-            )  # fmt: skip
+            message = f"dropped away from '{stage.target}'; back to {stages[index].name}"
+            self.context.emit(self.name, "stage", message, stage_index=index)
             self.say(f"released away from '{stage.target}': dropped; back to {stages[index].name}")
         elif event is not None and event == stage.done_when:
             index += 1
