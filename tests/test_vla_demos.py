@@ -13,6 +13,7 @@ from afi_bt.plugins.vla.demos import (
     FORMAT,
     DemoRecordingConfig,
     EpisodeRecord,
+    _uniform_in_disc,
     record_episode,
     save_episode,
     to_lerobot_dataset,
@@ -210,3 +211,23 @@ def test_attempts_scale_with_the_episodes_wanted() -> None:
     assert DemoRecordingConfig(demos_per_task=5, max_attempts_per_task=7).max_attempts_per_task == 7
     with pytest.raises(ValueError, match="max_attempts_per_task"):
         DemoRecordingConfig(demos_per_task=5, max_attempts_per_task=4)
+
+
+def test_local_layout_shifts_fill_the_disc_or_the_ring_outside_the_training_layout():
+    disc = np.array([_uniform_in_disc(np.random.default_rng(i), 0.16) for i in range(400)])
+    ring = np.array([_uniform_in_disc(np.random.default_rng(i), 0.16, 0.08) for i in range(400)])
+    assert np.hypot(*disc.T).max() <= 0.16 and np.hypot(*disc.T).min() < 0.04
+    assert np.all((np.hypot(*ring.T) >= 0.08 - 1e-12) & (np.hypot(*ring.T) <= 0.16 + 1e-12))
+    # Without a ring the draws are those of the disc sampler before the ring existed.
+    rng = np.random.default_rng(7)
+    angle, radius = rng.uniform(0, 2 * np.pi), 0.16 * np.sqrt(rng.uniform())
+    assert _uniform_in_disc(np.random.default_rng(7), 0.16) == (
+        radius * np.cos(angle),
+        radius * np.sin(angle),
+    )
+    assert "local_layout_min_shift_m" not in DemoRecordingConfig(local_fraction=0.3).key()
+    assert DemoRecordingConfig(local_fraction=0.3, local_layout_min_shift_m=0.08).key()[
+        "local_layout_min_shift_m"
+    ]
+    with pytest.raises(ValueError, match="local_layout_min_shift_m"):
+        DemoRecordingConfig(local_layout_shift_m=0.1, local_layout_min_shift_m=0.2)

@@ -145,6 +145,9 @@ class DemoRecordingConfig:
             the broad pretraining of a real VLA: the skill to finish a task from near the object, wherever it
             is. The episodes from home all keep the training layout, so the way there stays memorised.
         local_layout_shift_m: radius of the layout shifts of local-skill episodes, m.
+        local_layout_min_shift_m: inner radius: the layout shifts of local-skill episodes are drawn in the ring
+            between this and `local_layout_shift_m`, so no local-skill episode lays the task out near its
+            training position (0: the whole disc).
         local_start_xy_m: how far sideways from the object a local-skill episode may start, m.
         local_start_height_m: (low, high) start heights above the object's centre, m.
         local_start_ticks: control ticks given to reach the local start pose.
@@ -168,6 +171,7 @@ class DemoRecordingConfig:
     start_pose_ticks: int = 15
     local_fraction: float = 0.0
     local_layout_shift_m: float = 0.16
+    local_layout_min_shift_m: float = 0.0
     local_start_xy_m: float = 0.03
     local_start_height_m: tuple[float, float] = (0.03, 0.1)
     local_start_ticks: int = 20
@@ -199,12 +203,14 @@ class DemoRecordingConfig:
         if (
             not 0.0 <= self.local_fraction <= 1.0
             or self.local_layout_shift_m < 0
+            or not 0 <= self.local_layout_min_shift_m <= self.local_layout_shift_m
             or self.local_start_xy_m < 0
             or not 0 < low <= high
             or self.local_start_ticks < 1
         ):
             raise ValueError(
                 "local_fraction must be in [0, 1], local_layout_shift_m and local_start_xy_m >= 0, "
+                "0 <= local_layout_min_shift_m <= local_layout_shift_m, "
                 "local_start_height_m (low, high) with 0 < low <= high and local_start_ticks >= 1"
             )
 
@@ -230,6 +236,12 @@ class DemoRecordingConfig:
                     "local_start_xy_m": self.local_start_xy_m,
                     "local_start_height_m": list(self.local_start_height_m),
                     "local_start_ticks": self.local_start_ticks,
+                    # Only when set, so the caches recorded before the ring existed stay valid.
+                    **(
+                        {"local_layout_min_shift_m": self.local_layout_min_shift_m}
+                        if self.local_layout_min_shift_m > 0
+                        else {}
+                    ),
                 }
                 if self.local_fraction > 0
                 else {}  # so caches recorded before local-skill episodes existed stay valid
@@ -237,9 +249,18 @@ class DemoRecordingConfig:
         }
 
 
-def _uniform_in_disc(rng: np.random.Generator, radius_m: float) -> tuple[float, float]:
-    """A point drawn uniformly in the disc of `radius_m` (the square root makes the density uniform in area)."""
-    angle, radius = rng.uniform(0, 2 * np.pi), radius_m * np.sqrt(rng.uniform())
+def _uniform_in_disc(
+    rng: np.random.Generator, radius_m: float, inner_radius_m: float = 0.0
+) -> tuple[float, float]:
+    """A point drawn uniformly in the disc of `radius_m`, or in the ring outside `inner_radius_m`.
+
+    The square root makes the density uniform in area.
+    """
+    angle, u = rng.uniform(0, 2 * np.pi), rng.uniform()
+    if inner_radius_m > 0:
+        radius = float(np.sqrt(inner_radius_m**2 + u * (radius_m**2 - inner_radius_m**2)))
+    else:
+        radius = radius_m * np.sqrt(u)  # the disc as before, bit for bit
     return float(radius * np.cos(angle)), float(radius * np.sin(angle))
 
 
@@ -258,7 +279,8 @@ def record_episode(
     # Drawn only when asked for, so recipes without local-skill episodes keep their random streams.
     local = config.local_fraction > 0 and rng.uniform() < config.local_fraction
     if local:
-        spec = replace(spec, layout_shift_m=_uniform_in_disc(rng, config.local_layout_shift_m))
+        shift = _uniform_in_disc(rng, config.local_layout_shift_m, config.local_layout_min_shift_m)
+        spec = replace(spec, layout_shift_m=shift)
     decay = float(np.exp(-1.0 / config.perturbation_ticks))
     offset = np.zeros(6)
     obs = driver.reset(spec)

@@ -191,6 +191,7 @@ RECORDING_OPTIONS = {
     "perturbed_fraction": "share of demonstrations that are perturbed (start pose and joint-target noise)",
     "local_fraction": "share of local-skill demonstrations: the pick area laid out elsewhere, the arm started near the object",
     "local_layout_shift_m": "radius of the layout shifts of local-skill demonstrations, m",
+    "local_layout_min_shift_m": "inner radius of those shifts (a ring: none near the training layout), m",
     "local_start_xy_m": "how far sideways from the object a local-skill demonstration may start, m",
 }
 
