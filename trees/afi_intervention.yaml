@@ -21,9 +21,10 @@ tree:
       # The rollback point lies on the memorised path, up to 0.2 m from an object shifted 15 cm; with r = 0.15 the
       # waypoints stayed 7-10 cm short of the carrot (dev seeds 110-129: 3/20 at 0.15 m, 10/20 at 0.2 m).
       # clearance: the lowest-cost points lie on the object itself; waypoints there left the open fingers
-      # resting on the lid's handle, and each move to the next waypoint stalled until its timeout.
+      # resting on the lid's handle, and each move to the next waypoint stalled until its timeout. Dev seeds
+      # 100-129, position, all four tasks: 80/120 at 0.03 m, 84/120 at 0.05 m (the lid 16/30 and 22/30).
       - behaviour: SampleWaypoints
-        params: {count: 10, radius_m: 0.2, clearance_above_target_m: 0.03}
+        params: {count: 10, radius_m: 0.2, clearance_above_target_m: 0.05}
       - behaviour: ProbeVLA
         # The paper probes pi0 at noise 1.5; the small default policy then proposes out-of-limit wrist targets
         # in 59% of its chunks even in distribution (measured), so it is probed at its training noise.

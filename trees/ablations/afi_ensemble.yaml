@@ -26,7 +26,7 @@ tree:
                     params: {window_s: 1.5, eps_stuck_m: 0.03, eps_far_m: 0.15, eps_joint_rad: 0.15, max_interventions: 3}
                   - behaviour: Rollback
                   - behaviour: SampleWaypoints
-                    params: {count: 10, radius_m: 0.2, clearance_above_target_m: 0.03}
+                    params: {count: 10, radius_m: 0.2, clearance_above_target_m: 0.05}
                   - behaviour: ProbeVLA
                     params: {vlas: [vla, vla_b], num_samples: 4, noise_std: 1.0, timeout_s: 2.5}
                   - behaviour: Score

@@ -22,7 +22,7 @@ tree:
                   - behaviour: TrapMonitor
                     params: {window_s: 1.5, eps_stuck_m: 0.03, eps_far_m: 0.15, eps_joint_rad: 0.15, max_interventions: 3}
                   - behaviour: SampleWaypoints
-                    params: {count: 10, radius_m: 0.2, clearance_above_target_m: 0.03}
+                    params: {count: 10, radius_m: 0.2, clearance_above_target_m: 0.05}
                     remap: {centre_m: eef_position_m}
                   - behaviour: ProbeVLA
                     params: {vlas: [vla], num_samples: 8, noise_std: 1.0, timeout_s: 2.5}
