@@ -10,7 +10,7 @@ from py_trees.common import Status
 from afi_bt.behaviours.base import AFIBehaviour
 from afi_bt.context import plugin_ref
 from afi_bt.history import EEFHistory
-from afi_bt.types import Observation
+from afi_bt.types import Observation, Stage
 
 
 @dataclass
@@ -138,8 +138,8 @@ class StageTracker(AFIBehaviour):
                 return Status.FAILURE
             self._instruction = observation.instruction
             self._holding, self._pending = False, 0
-            self.bb.stages, self.bb.stage_index = stages, 0
-            self.bb.stage = stages[0] if stages else None
+            self.bb.stages = stages
+            self._set_stage(stages, 0)
         stages = self.bb.stages
         index: int = self.bb.stage_index
         if index >= len(stages):
@@ -147,17 +147,15 @@ class StageTracker(AFIBehaviour):
             return Status.SUCCESS
         stage = stages[index]
         event = self._gripper_event(observation)
-        regrasp = index > 0 and stages[index - 1].done_when == "grasped"
-        if event == "released" and stage.done_when == "released" and regrasp and self._dropped():
+        if event == "released" and stage.done_when == "released" and self._dropped(stages, index):
             index -= 1
-            self.bb.stage_index, self.bb.stage = index, stages[index]
+            self._set_stage(stages, index)
             message = f"dropped away from '{stage.target}'; back to {stages[index].name}"
             self.context.emit(self.name, "stage", message, stage_index=index)
             self.say(f"released away from '{stage.target}': dropped; back to {stages[index].name}")
         elif event is not None and event == stage.done_when:
             index += 1
-            self.bb.stage_index = index
-            self.bb.stage = stages[index] if index < len(stages) else None
+            self._set_stage(stages, index)
             nxt = stages[index].name if index < len(stages) else "done"
             self.context.emit(
                 self.name, "stage", f"{stage.name} ended ({event}); now {nxt}", stage_index=index
@@ -169,11 +167,18 @@ class StageTracker(AFIBehaviour):
             )
         return Status.SUCCESS
 
-    def _dropped(self) -> bool:
-        """A release farther than `release_radius_m` (horizontally) from the stage target's centroid."""
+    def _set_stage(self, stages: list[Stage], index: int) -> None:
+        """Write the stage index and the stage it names (None past the last), which must always agree."""
+        self.bb.stage_index = index
+        self.bb.stage = stages[index] if index < len(stages) else None
+
+    def _dropped(self, stages: list[Stage], index: int) -> bool:
+        """A release farther than `release_radius_m` (horizontally) from the stage target's centroid, in a stage
+        that follows a grasp (there is an object to pick up again)."""
         radius = self.params.release_radius_m
         eef, centroid = self.read("eef_position_m"), self.read("target_centroid_m")
-        if radius is None or eef is None or centroid is None:
+        regrasp = index > 0 and stages[index - 1].done_when == "grasped"
+        if radius is None or eef is None or centroid is None or not regrasp:
             return False
         offset = np.asarray(eef, dtype=float)[:2] - np.asarray(centroid, dtype=float)[:2]
         return bool(np.hypot(*offset) > radius)

@@ -216,7 +216,7 @@ class DemoRecordingConfig:
 
     def key(self) -> dict[str, Any]:
         """What must match for a cached directory to be reused."""
-        return {
+        key: dict[str, Any] = {
             "condition": self.condition,
             "image_size_px": self.image_size_px,
             "camera_names": list(self.camera_names),
@@ -229,24 +229,19 @@ class DemoRecordingConfig:
             "perturbation_ticks": self.perturbation_ticks,
             "start_pose_jitter_rad": self.start_pose_jitter_rad,
             "start_pose_ticks": self.start_pose_ticks,
-            **(
-                {
-                    "local_fraction": self.local_fraction,
-                    "local_layout_shift_m": self.local_layout_shift_m,
-                    "local_start_xy_m": self.local_start_xy_m,
-                    "local_start_height_m": list(self.local_start_height_m),
-                    "local_start_ticks": self.local_start_ticks,
-                    # Only when set, so the caches recorded before the ring existed stay valid.
-                    **(
-                        {"local_layout_min_shift_m": self.local_layout_min_shift_m}
-                        if self.local_layout_min_shift_m > 0
-                        else {}
-                    ),
-                }
-                if self.local_fraction > 0
-                else {}  # so caches recorded before local-skill episodes existed stay valid
-            ),
         }
+        # Options added later enter the key only when set, so the caches recorded before they existed stay valid.
+        if self.local_fraction > 0:
+            key.update(
+                local_fraction=self.local_fraction,
+                local_layout_shift_m=self.local_layout_shift_m,
+                local_start_xy_m=self.local_start_xy_m,
+                local_start_height_m=list(self.local_start_height_m),
+                local_start_ticks=self.local_start_ticks,
+            )
+            if self.local_layout_min_shift_m > 0:
+                key["local_layout_min_shift_m"] = self.local_layout_min_shift_m
+        return key
 
 
 def _uniform_in_disc(
