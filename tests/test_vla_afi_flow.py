@@ -285,9 +285,17 @@ def test_training_command_records_in_two_processes_and_writes_a_checkpoint(tmp_p
     out = tmp_path / "ckpt"
     args = ["--out", str(out), "--tasks", "stack_tape", "remove_lid", "--demos-per-task", "1", "--steps", "3"]
     args += ["--batch-size", "4", "--image-size", "32", "--threads", "1", "--record-workers", "2"]
-    assert main([*args, "--local-fraction", "0.5", "--no-progress"]) == 0
+    assert main([*args, "--task-demos", "stack_tape=2", "--local-fraction", "0.5", "--no-progress"]) == 0
     info = json.loads((out / "train_info.json").read_text())
-    assert (info["episodes"], info["tasks"]) == (2, ["remove_lid", "stack_tape"])
+    assert (info["episodes"], info["tasks"]) == (3, ["remove_lid", "stack_tape"])
     index = json.loads((out / "demos" / "index.json").read_text())
     assert index["settings"]["local_fraction"] == 0.5
     assert from_pretrained(out).config.image_size_px == 32
+
+
+def test_training_command_rejects_a_malformed_task_count(capsys: pytest.CaptureFixture[str]) -> None:
+    from afi_bt.plugins.vla.afi_flow.train_afi_flow import main
+
+    with pytest.raises(SystemExit):
+        main(["--out", "unused", "--task-demos", "pen=240"])
+    assert "expected TASK=N with TASK one of place_carrot" in capsys.readouterr().err

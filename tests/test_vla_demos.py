@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -161,8 +162,6 @@ def _double_config() -> DemoRecordingConfig:
 
 
 def test_recording_in_two_processes_gives_the_same_index_as_in_one(tmp_path: Path) -> None:
-    from functools import partial
-
     from afi_bt.plugins.vla.demos import record_demonstrations
 
     make_robot = partial(DoubleRobot, DoubleRobotConfig(succeed_after_steps=6))
@@ -176,6 +175,23 @@ def test_recording_in_two_processes_gives_the_same_index_as_in_one(tmp_path: Pat
     assert sorted(p.name for p in (tmp_path / "2").iterdir()) == sorted(
         ["index.json"] + [e["file"] for e in one["episodes"]]
     )  # no shard left behind
+
+
+def test_a_per_task_count_grows_a_cache_by_that_task_only(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from afi_bt.plugins.vla.demos import record_demonstrations
+
+    make_robot = partial(DoubleRobot, DoubleRobotConfig(succeed_after_steps=6))
+    record_demonstrations(tmp_path, _double_config(), make_robot, DoubleVLA)
+    before = json.loads((tmp_path / "index.json").read_text())["episodes"]
+    record_demonstrations(
+        tmp_path, replace(_double_config(), task_demos={"slot_pen": 3}), make_robot, DoubleVLA, workers=2
+    )
+    after = json.loads((tmp_path / "index.json").read_text())["episodes"]
+    assert [e["task"] for e in after] == ["place_carrot"] * 2 + ["slot_pen"] * 3
+    # The first four episodes are reused, not recorded again.
+    assert [e for e in after if e not in before] == [after[-1]]
 
 
 def test_an_interrupted_worker_recording_resumes_from_its_shards(tmp_path: Path) -> None:
@@ -207,10 +223,25 @@ def test_an_interrupted_worker_recording_resumes_from_its_shards(tmp_path: Path)
 
 def test_attempts_scale_with_the_episodes_wanted() -> None:
     # Local-skill episodes fail more often (a start near the pen can knock it away); 200 fixed was too few for 160.
-    assert DemoRecordingConfig(demos_per_task=160).max_attempts_per_task == 480
-    assert DemoRecordingConfig(demos_per_task=5, max_attempts_per_task=7).max_attempts_per_task == 7
+    config = DemoRecordingConfig(demos_per_task=160, task_demos={"slot_pen": 240})
+    assert config.attempts_for("place_carrot") == 480 and config.attempts_for("slot_pen") == 720
+    assert DemoRecordingConfig(demos_per_task=5, max_attempts_per_task=7).attempts_for("slot_pen") == 7
     with pytest.raises(ValueError, match="max_attempts_per_task"):
         DemoRecordingConfig(demos_per_task=5, max_attempts_per_task=4)
+    with pytest.raises(ValueError, match="max_attempts_per_task"):
+        DemoRecordingConfig(demos_per_task=5, max_attempts_per_task=7, task_demos={"slot_pen": 8})
+
+
+def test_per_task_counts_name_recorded_tasks_and_are_positive() -> None:
+    config = DemoRecordingConfig(
+        tasks=("slot_pen", "stack_tape"), demos_per_task=3, task_demos={"slot_pen": 6}
+    )
+    assert (config.demos_for("slot_pen"), config.demos_for("stack_tape")) == (6, 3)
+    assert config.key() == DemoRecordingConfig(tasks=("slot_pen", "stack_tape"), demos_per_task=3).key()
+    with pytest.raises(ValueError, match="not recorded.*place_carrot"):
+        DemoRecordingConfig(tasks=("slot_pen",), task_demos={"place_carrot": 6})
+    with pytest.raises(ValueError, match=">= 1"):
+        DemoRecordingConfig(task_demos={"slot_pen": 0})
 
 
 def test_local_layout_shifts_fill_the_disc_or_the_ring_outside_the_training_layout():

@@ -117,9 +117,12 @@ class DemoRecordingConfig:
     Attributes:
         tasks: which tasks to record.
         demos_per_task: successful episodes to keep per task.
+        task_demos: per-task counts that replace `demos_per_task` for the tasks they name (a hard task can be
+            given more demonstrations than the others).
         condition: the scene condition; "id" (in distribution: the seed only adds the small reset jitter).
         first_seed: seeds run first_seed, first_seed + 1, ... until enough episodes succeed.
-        max_attempts_per_task: give up on a task after this many episodes; 0 = three times `demos_per_task`.
+        max_attempts_per_task: give up on a task after this many episodes; 0 = three times the episodes wanted
+            for the task.
         image_size_px: stored image side (square, area-resized).
         camera_names: cameras to store.
         max_steps: control ticks before an episode is cut off; 0 = the driver's episode length
@@ -155,6 +158,7 @@ class DemoRecordingConfig:
 
     tasks: tuple[str, ...] = TASKS
     demos_per_task: int = 60
+    task_demos: dict[str, int] = field(default_factory=dict)
     condition: str = "id"
     first_seed: int = 0
     max_attempts_per_task: int = 0
@@ -180,11 +184,16 @@ class DemoRecordingConfig:
         self.tasks = tuple(self.tasks)
         self.local_start_height_m = (float(self.local_start_height_m[0]), float(self.local_start_height_m[1]))
         self.camera_names = tuple(self.camera_names)
-        if self.demos_per_task < 1:
-            raise ValueError(f"demos_per_task must be >= 1, got {self.demos_per_task}")
-        self.max_attempts_per_task = self.max_attempts_per_task or 3 * self.demos_per_task
-        if self.max_attempts_per_task < self.demos_per_task:
-            raise ValueError("max_attempts_per_task must be >= demos_per_task")
+        self.task_demos = {str(task): int(count) for task, count in self.task_demos.items()}
+        if self.demos_per_task < 1 or any(count < 1 for count in self.task_demos.values()):
+            raise ValueError(
+                f"demos_per_task and task_demos must be >= 1, got {self.demos_per_task}, {self.task_demos}"
+            )
+        unknown = sorted(set(self.task_demos) - set(self.tasks))
+        if unknown:
+            raise ValueError(f"task_demos names tasks not recorded: {unknown}; recorded: {list(self.tasks)}")
+        if self.max_attempts_per_task and self.max_attempts_per_task < max(map(self.demos_for, self.tasks)):
+            raise ValueError("max_attempts_per_task must be >= the episodes wanted for every task")
         if self.image_size_px < 16:
             raise ValueError(f"image_size_px must be >= 16, got {self.image_size_px}")
         if self.max_steps < 0 or self.expert_replan_steps < 1 or self.settle_steps < 0:
@@ -213,6 +222,14 @@ class DemoRecordingConfig:
                 "0 <= local_layout_min_shift_m <= local_layout_shift_m, "
                 "local_start_height_m (low, high) with 0 < low <= high and local_start_ticks >= 1"
             )
+
+    def demos_for(self, task: str) -> int:
+        """Successful episodes to keep for `task`."""
+        return self.task_demos.get(task, self.demos_per_task)
+
+    def attempts_for(self, task: str) -> int:
+        """Episodes to run for `task` at most before giving up."""
+        return self.max_attempts_per_task or 3 * self.demos_for(task)
 
     def key(self) -> dict[str, Any]:
         """What must match for a cached directory to be reused."""
@@ -417,13 +434,13 @@ def _record_task(
     index_name: str,
     progress: Callable[[int, str], None] | None,
 ) -> None:
-    """Record `task` until it has `demos_per_task` kept episodes; `index` is rewritten after every episode."""
+    """Record `task` until it has `config.demos_for(task)` kept episodes; `index` is rewritten after each."""
     kept = [e for e in index["episodes"] if e["task"] == task and (out / e["file"]).is_file()]
     tried = {e["seed"] for e in kept} | {f["seed"] for f in index["failed"] if f["task"] == task}
     seed = config.first_seed
     attempts = len(tried)
-    while len(kept) < config.demos_per_task:
-        if attempts >= config.max_attempts_per_task:
+    while len(kept) < config.demos_for(task):
+        if attempts >= config.attempts_for(task):
             raise RuntimeError(
                 f"the expert succeeded on only {len(kept)} of {attempts} '{task}' episodes; "
                 f"raise max_attempts_per_task or fix the expert"
@@ -485,7 +502,7 @@ def record_demonstrations(
     keeps its task's progress in `index.<task>.json` until all are merged into index.json in task order, so
     the result does not depend on the number of workers and an interrupted recording resumes either way.
     `progress(kept_in_all, message)` is called after every episode (after every task with workers). Raises
-    RuntimeError when a task cannot reach `demos_per_task` successes within `max_attempts_per_task` seeds.
+    RuntimeError when a task cannot reach `demos_for(task)` successes within `attempts_for(task)` seeds.
     """
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)

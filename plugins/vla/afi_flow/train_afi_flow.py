@@ -213,6 +213,13 @@ def make_recording_expert() -> Any:
     return default_registry().create("vla", "sim_expert", {})
 
 
+def _task_count(text: str) -> tuple[str, int]:
+    task, _, count = text.partition("=")
+    if task not in TASKS or not count.isdigit():
+        raise argparse.ArgumentTypeError(f"expected TASK=N with TASK one of {', '.join(TASKS)}, got {text!r}")
+    return task, int(count)
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="train_afi_flow",
@@ -223,6 +230,14 @@ def _build_parser() -> argparse.ArgumentParser:
         "--demos-dir", type=Path, default=None, help="demonstration cache (default: OUT/demos)"
     )
     parser.add_argument("--demos-per-task", type=int, default=60)
+    parser.add_argument(
+        "--task-demos",
+        nargs="+",
+        default=[],
+        type=_task_count,
+        metavar="TASK=N",
+        help="per-task counts that replace --demos-per-task for the tasks named (e.g. slot_pen=240)",
+    )
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     parser.add_argument("--steps", type=int, default=TrainConfig.steps)
     parser.add_argument("--batch-size", type=int, default=TrainConfig.batch_size)
@@ -272,6 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     record_config = DemoRecordingConfig(
         tasks=tuple(args.tasks),
         demos_per_task=args.demos_per_task,
+        task_demos=dict(args.task_demos),
         image_size_px=args.image_size,
         camera_names=model_config.camera_names,
         **{name: getattr(args, name) for name in RECORDING_OPTIONS},
@@ -283,7 +299,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from tqdm import tqdm
 
         bar = tqdm(
-            total=len(args.tasks) * args.demos_per_task, desc="record demos", unit="ep", file=sys.stderr
+            total=sum(map(record_config.demos_for, record_config.tasks)),
+            desc="record demos",
+            unit="ep",
+            file=sys.stderr,
         )
 
         def progress(kept: int, message: str) -> None:
