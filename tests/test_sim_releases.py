@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 
-import numpy as np
 import pytest
 
 from afi_bt.robots.sim_piper.releases import ReleaseRecorder, _seeds, main
@@ -14,7 +13,7 @@ from afi_bt.robots.sim_piper.releases import ReleaseRecorder, _seeds, main
 def test_the_expert_lets_the_roll_go_once_centred_on_the_grey_one() -> None:
     episode = ReleaseRecorder("expert").run("stack_tape", "id", 0)
     assert episode.success and len(episode.releases) == 1
-    assert episode.last is not None and np.hypot(*episode.last.offset_xy_m) < 0.02
+    assert episode.last is not None and (episode.last_offset_m or 1.0) < 0.02
     # Released resting on the grey roll: its centre one roll height (0.028 m) above the grey roll's centre.
     assert episode.last.height_m == pytest.approx(0.028, abs=0.005)
 

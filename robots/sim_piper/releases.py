@@ -49,13 +49,17 @@ class EpisodeReleases:
     def last(self) -> Release | None:
         return self.releases[-1] if self.releases else None
 
+    @property
+    def last_offset_m(self) -> float | None:
+        """How far from the goal's centre, in the table plane, the object was last let go."""
+        return None if self.last is None else round(float(np.hypot(*self.last.offset_xy_m)), 4)
+
     def as_json(self) -> dict[str, Any]:
-        last = self.last
         return {
             **{k: v for k, v in asdict(self).items() if k != "releases"},
             "releases": len(self.releases),
-            "last_release": None if last is None else asdict(last),
-            "last_offset_m": None if last is None else round(float(np.hypot(*last.offset_xy_m)), 4),
+            "last_release": None if self.last is None else asdict(self.last),
+            "last_offset_m": self.last_offset_m,
         }
 
 
@@ -128,9 +132,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def offsets(success: bool) -> list[float]:
         return sorted(
-            round(float(np.hypot(*e.last.offset_xy_m)), 3)
+            round(e.last_offset_m, 3)
             for e in episodes
-            if e.success == success and e.last is not None
+            if e.success == success and e.last_offset_m is not None
         )
 
     summary = {
